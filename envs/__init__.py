@@ -1,0 +1,16 @@
+"""The environments of jaxmarl-sem.
+
+``register_builtin_envs`` is this package's ``jaxmarl_sem.envs`` entry point
+(see ``pyproject.toml``): ``jaxmarl_sem.make`` calls it once. Entry points are
+strings, so e.g. MuJoCo is imported only when an SSL field is made.
+"""
+
+from jaxmarl_sem.registry import register
+
+
+def register_builtin_envs() -> None:
+    register(
+        "lbf",
+        "envs.lbf:LevelBasedForaging",
+        description="Level-Based Foraging; defaults are SemDiv's 6x6, 2 agents, 4 corner foods, 9 steps",
+    )
