@@ -14,3 +14,8 @@ def register_builtin_envs() -> None:
         "envs.lbf:LevelBasedForaging",
         description="Level-Based Foraging; defaults are SemDiv's 6x6, 2 agents, 4 corner foods, 9 steps",
     )
+    register(
+        "cut",
+        "envs.cut:CooperativeUnknownTarget",
+        description="Cooperative Unknown Target game: movement and communication agents (CUT paper)",
+    )

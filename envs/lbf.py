@@ -121,12 +121,39 @@ class LBFState(State):
     food_eaten: jax.Array
 
 
+def sample_true(u, mask):
+    """Index of a uniformly chosen True entry of a 1-D mask, given ``u ~ U[0, 1)``, and whether one exists.
+
+    One uniform per draw, where ``choice(p=...)`` or ``categorical`` draw one per cell.
+    """
+    count = mask.sum()
+    rank = jnp.minimum(jnp.floor(u * count), count - 1)
+    index = jnp.argmax(jnp.cumsum(mask) > rank)
+    return index, count > 0
+
+
+def sample_true_2d(u, mask):
+    """(row, col) of a uniformly chosen True cell of a 2-D mask, given ``u ~ U[0, 1)``, and whether one exists.
+
+    Picks the row from the row counts, then the column within that row: XLA lowers
+    ``cumsum`` to an O(n^2) reduce-window, so two cumsums of length G beat one of G^2.
+    """
+    row_count = mask.sum(axis=1)
+    row_end = jnp.cumsum(row_count)
+    count = row_end[-1]
+    rank = jnp.minimum(jnp.floor(u * count), count - 1)
+    row = jnp.argmax(row_end > rank)
+    col = jnp.argmax(jnp.cumsum(mask[row]) > rank - (row_end[row] - row_count[row]))
+    return row, col, count > 0
+
+
 def _check(condition: bool, message: str) -> None:
     if not condition:
         raise ValueError(message)
 
 
 class LevelBasedForaging(MultiAgentEnv):
+    obs_from_state = True
     def __init__(
         self,
         grid_size: int = 6,
@@ -216,20 +243,15 @@ class LevelBasedForaging(MultiAgentEnv):
 
     @partial(jax.jit, static_argnums=(0,))
     def reset(self, key):
-        k_level, k_pos, k_food = jax.random.split(key, 3)
-        n, g = self.num_agents, self.grid_size
-        agent_level = jax.random.randint(k_level, (n,), self.min_agent_level, self.max_agent_level + 1)
-        if self.agent_spawn_cells is None:
-            free = jnp.ones((g * g,), jnp.float32)
-            if self.food_positions is not None:
-                free = free.at[self.food_positions[:, 0] * g + self.food_positions[:, 1]].set(0.0)
-            flat = jax.random.choice(k_pos, g * g, (n,), replace=False, p=free / free.sum())
-            agent_pos = jnp.stack([flat // g, flat % g], axis=-1).astype(jnp.int32)
-        else:
-            idx = jax.random.choice(k_pos, len(self.agent_spawn_cells), (n,), replace=False)
-            agent_pos = self.agent_spawn_cells[idx]
-        food_pos, food_placed, k_food = self._place_food(k_food, agent_pos)
-        food_level = self._food_levels(k_food, agent_level)
+        # One draw of uniforms for everything: resets run on every step under auto-reset,
+        # and on the CPU the cost of random-number generation is per call, not per number.
+        n, m = self.num_agents, self.num_food
+        u_level, u_pos, u_food, u_food_level = jnp.split(jax.random.uniform(key, (2 * n + 2 * m,)), [n, 2 * n, 2 * n + m])
+        span = self.max_agent_level - self.min_agent_level + 1
+        agent_level = (self.min_agent_level + jnp.floor(u_level * span)).astype(jnp.int32)
+        agent_pos = self._place_agents(u_pos)
+        food_pos, food_placed = self._place_food(u_food, agent_pos)
+        food_level = self._food_levels(u_food_level, agent_level)
         state = LBFState(
             step=jnp.int32(0),
             agent_pos=agent_pos,
@@ -240,31 +262,49 @@ class LevelBasedForaging(MultiAgentEnv):
         )
         return self.get_obs(state), state
 
-    def _place_food(self, key, agent_pos):
-        if self.food_positions is not None:
-            return self.food_positions, jnp.ones((self.num_food,), bool), key
-        g = self.grid_size
-        rows, cols = jnp.divmod(jnp.arange(g * g), g)
-        interior = (rows >= 1) & (rows <= g - 2) & (cols >= 1) & (cols <= g - 2)
-        occupied = jnp.any((rows[:, None] == agent_pos[:, 0]) & (cols[:, None] == agent_pos[:, 1]), axis=1)
+    def _place_agents(self, uniforms):
+        if self.agent_spawn_cells is not None:
+            cells = self.agent_spawn_cells
 
-        def place(carry, key):
-            free = carry
-            logits = jnp.where(free, 0.0, -jnp.inf)
-            cell = jax.random.categorical(key, logits)
-            ok = free[cell]
-            r, c = rows[cell], cols[cell]
+            def place(free, u):
+                index, _ = sample_true(u, free)
+                return free & (jnp.arange(free.shape[0]) != index), cells[index]
+
+            _, agent_pos = jax.lax.scan(place, jnp.ones((len(cells),), bool), uniforms, unroll=True)
+            return agent_pos
+        g = self.grid_size
+        free = jnp.ones((g, g), bool)
+        if self.food_positions is not None:
+            free = free.at[self.food_positions[:, 0], self.food_positions[:, 1]].set(False)
+        rows, cols = jnp.arange(g)[:, None], jnp.arange(g)[None, :]
+
+        def place(free, u):
+            r, c, _ = sample_true_2d(u, free)
+            return free & ~((rows == r) & (cols == c)), jnp.stack([r, c]).astype(jnp.int32)
+
+        _, agent_pos = jax.lax.scan(place, free, uniforms, unroll=True)
+        return agent_pos
+
+    def _place_food(self, uniforms, agent_pos):
+        if self.food_positions is not None:
+            return self.food_positions, jnp.ones((self.num_food,), bool)
+        g = self.grid_size
+        rows, cols = jnp.arange(g)[:, None], jnp.arange(g)[None, :]
+        interior = (rows >= 1) & (rows <= g - 2) & (cols >= 1) & (cols <= g - 2)
+        occupied = jnp.any((rows[..., None] == agent_pos[:, 0]) & (cols[..., None] == agent_pos[:, 1]), axis=-1)
+
+        def place(free, u):
+            r, c, ok = sample_true_2d(u, free)
             dr, dc = jnp.abs(rows - r), jnp.abs(cols - c)
             # lbforaging: no other food in the 3x3 block, nor within 2 cells in a straight line.
             blocked = ((dr <= 1) & (dc <= 1)) | ((dr == 0) & (dc <= 2)) | ((dc == 0) & (dr <= 2))
             free = jnp.where(ok, free & ~blocked, free)
             return free, (jnp.stack([r, c]).astype(jnp.int32), ok)
 
-        key, k_place = jax.random.split(key)
-        _, (food_pos, placed) = jax.lax.scan(place, interior & ~occupied, jax.random.split(k_place, self.num_food))
-        return food_pos, placed, key
+        _, (food_pos, placed) = jax.lax.scan(place, interior & ~occupied, uniforms, unroll=True)
+        return food_pos, placed
 
-    def _food_levels(self, key, agent_level):
+    def _food_levels(self, uniforms, agent_level):
         if self.max_food_level is None:
             # lbforaging: foods up to the summed level of the three lowest-level agents.
             high = jnp.sort(agent_level)[:3].sum()
@@ -272,9 +312,8 @@ class LevelBasedForaging(MultiAgentEnv):
             high = jnp.int32(self.max_food_level)
         if self.force_coop:
             return jnp.full((self.num_food,), high, jnp.int32)
-        u = jax.random.uniform(key, (self.num_food,))
         span = high - self.min_food_level + 1
-        return (self.min_food_level + jnp.floor(u * span)).astype(jnp.int32)
+        return (self.min_food_level + jnp.floor(uniforms * span)).astype(jnp.int32)
 
     # --- step ------------------------------------------------------------
 

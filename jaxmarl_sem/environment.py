@@ -58,6 +58,11 @@ def select_tree(pred: jax.Array, on_true, on_false):
 class MultiAgentEnv:
     """Base class. Subclasses implement ``reset``, ``step_env`` and ``get_obs``."""
 
+    # True when observations are a deterministic function of the state: ``step``
+    # then computes them once, from the post-reset state, instead of for both
+    # the continued and the reset episode (XLA drops the unused copies).
+    obs_from_state: bool = False
+
     def __init__(self, num_agents: int):
         self.num_agents = num_agents
         self.agents: list[str] = [f"agent_{i}" for i in range(num_agents)]
@@ -80,7 +85,9 @@ class MultiAgentEnv:
         else:
             state_re, obs_re = reset_state, self.get_obs(reset_state)
         done = dones["__all__"]
-        return select_tree(done, obs_re, obs_st), select_tree(done, state_re, state_st), rewards, dones, infos
+        state = select_tree(done, state_re, state_st)
+        obs = self.get_obs(state) if self.obs_from_state else select_tree(done, obs_re, obs_st)
+        return obs, state, rewards, dones, infos
 
     def step_env(self, key: jax.Array, state: State, actions: Actions):
         raise NotImplementedError

@@ -207,7 +207,7 @@ def test_matches_lbforaging(config):
     step = jax.jit(env.step_env)
     rng = np.random.default_rng(0)
     episodes, overlaps, steps_compared, rewarded_steps = 0, 0, 0, 0
-    for k in jax.random.split(jax.random.PRNGKey(1), 30):
+    for k in jax.random.split(jax.random.PRNGKey(1), 40):
         _, state = env.reset(k)
         ref_obs = copy_into_lbforaging(ref, state)
         assert_obs_equal(env, env.get_obs(state), ref_obs, state.agent_pos, "at reset")
@@ -231,5 +231,5 @@ def test_matches_lbforaging(config):
                 assert int(state.step) == t + 1
                 break
         episodes += 1
-    assert episodes >= 25 and overlaps <= 5 and steps_compared > 200
+    assert episodes >= 35 and overlaps <= 5 and steps_compared > 200
     assert rewarded_steps >= 5, "the comparison must include collected (or penalised) loads"
