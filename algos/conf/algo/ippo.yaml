@@ -1,0 +1,23 @@
+# IPPO: parameter-shared actor, decentralised critic on each agent's own observation.
+critic: local
+num_envs: 64
+num_steps: 128
+total_env_steps: 1000000
+update_epochs: 4
+num_minibatches: 4
+lr: 0.00025
+lr_schedule: linear
+desired_kl: 0.01
+gamma: 0.99
+gae_lambda: 0.95
+clip_eps: 0.2
+value_clip_eps: 0.2
+ent_coef: 0.01
+vf_coef: 0.5
+max_grad_norm: 0.5
+normalize_advantages: true
+actor_hidden: [64, 64]
+critic_hidden: [64, 64]
+activation: tanh
+recurrent: false
+controlled_agents: null

@@ -1,0 +1,8 @@
+# Cooperative Unknown Target game (envs/cut.py documents every key).
+name: cut
+n_robots: 2
+n_targets: 2
+vocab_size: 4
+delta: 0.02
+episode_length: 25
+success_radius: 0.1
