@@ -15,6 +15,11 @@ def register_builtin_envs() -> None:
         description="Level-Based Foraging; defaults are SemDiv's 6x6, 2 agents, 4 corner foods, 9 steps",
     )
     register(
+        "predator_prey",
+        "envs.predator_prey:PredatorPrey",
+        description="MPE-style predator-prey with small (1 predator) and large (2 predators) prey (SemDiv PP)",
+    )
+    register(
         "cut",
         "envs.cut:CooperativeUnknownTarget",
         description="Cooperative Unknown Target game: movement and communication agents (CUT paper)",
