@@ -406,6 +406,14 @@ def make_policy(cfg: PPOConfig, env, agents=None, deterministic: bool = False) -
     return FrozenPolicy(agents, act, init_carry, name="ppo")
 
 
+SCHEMA = PPOConfig
+
+
+def policy_params(runner: RunnerState):
+    """The parameters :func:`make_policy` needs, from a (per-seed) training state."""
+    return runner.params["actor"]
+
+
 def build(run_cfg) -> Trainer:
     env = jaxmarl_sem.make(run_cfg.env_name, **run_cfg.env_kwargs)
     return make_trainer(run_cfg.algo, env, run_cfg.logging.updates_per_chunk)

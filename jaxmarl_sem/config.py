@@ -159,7 +159,16 @@ TOP_LEVEL_KEYS = {"env", "algo", "logging", "seed", "num_seeds", "run_dir", "res
 
 
 def load_config(config_dir: Path, config_name: str, overrides: list[str], algo_schema: type) -> RunConfig:
-    cfg = _compose(Path(config_dir), config_name, overrides)
+    """Compose ``config_name`` with command-line ``overrides`` and validate it."""
+    return validate(_compose(Path(config_dir), config_name, overrides), config_name, algo_schema)
+
+
+def load_saved_config(raw: dict, config_name: str, algo_schema: type) -> RunConfig:
+    """Validate a config saved in a run folder (``config.yaml``)."""
+    return validate(OmegaConf.create(raw), config_name, algo_schema)
+
+
+def validate(cfg: DictConfig, config_name: str, algo_schema: type) -> RunConfig:
     unknown = set(cfg.keys()) - TOP_LEVEL_KEYS
     if unknown:
         raise ConfigError(f"unknown top-level config keys {sorted(unknown)}; valid: {sorted(TOP_LEVEL_KEYS)}")

@@ -197,6 +197,14 @@ def train(cfg: RunConfig, trainer: Trainer, on_chunk: Callable | None = None):
         _check_resumable(run_dir, cfg)
     else:
         _atomic_write(run_dir / "config.yaml", yaml.safe_dump(cfg.raw, sort_keys=False))
+        meta = {
+            "entry_point": cfg.algo_name,
+            "env": cfg.env_name,
+            "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+            "jax": jax.__version__,
+            "devices": [d.device_kind for d in jax.local_devices()],
+        }
+        _atomic_write(run_dir / "meta.yaml", yaml.safe_dump(meta, sort_keys=False))
 
     mesh = distributed.batch_mesh()
     seeds = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.num_seeds)
