@@ -43,7 +43,7 @@ from jaxmarl_sem import distributed
 from jaxmarl_sem.networks import Actor, Critic, initial_hidden
 from jaxmarl_sem.policy import FrozenPolicy
 from jaxmarl_sem.run import Trainer
-from jaxmarl_sem.wrappers import LogWrapper
+from jaxmarl_sem.wrappers import LogWrapper, base_state
 
 CONFIG_DIR = Path(__file__).parent / "conf"
 
@@ -226,7 +226,7 @@ def make_trainer(
         if partner is not None:
             partner_carry, partner_actions = partner.act(
                 runner.partner_params, partner_carry, runner.obs, runner.episode_start, k_partner,
-                runner.env_state.env_state,
+                base_state(runner.env_state),
             )
             actions.update(partner_actions)
         obs, env_state, rewards, dones, infos = jax.vmap(env.step)(

@@ -2,6 +2,8 @@
 
 * :class:`LogWrapper` tracks episode returns, lengths and success inside the
   jitted step, so training loops can log them without host round-trips.
+* :class:`ShapedRewardWrapper` adds decaying extra rewards (LLM-written ones)
+  to the task reward, several of them selectable inside one vmapped program.
 * :class:`JaxMARLAdapter` lets our algorithms drive JaxMARL environments
   (SMAX, Overcooked, MPE, ...) when the optional ``jaxmarl`` package is
   installed: it converts spaces, flattens image observations and fills in the
@@ -19,7 +21,7 @@ import numpy as np
 from flax import struct
 
 from jaxmarl_sem import spaces
-from jaxmarl_sem.environment import MultiAgentEnv, State
+from jaxmarl_sem.environment import MultiAgentEnv, State, select_tree
 
 
 class Wrapper:
@@ -100,6 +102,13 @@ class LogWrapper(Wrapper):
         return self._env.get_avail_actions(state.env_state if isinstance(state, LogState) else state)
 
 
+def base_state(state):
+    """The environment's own state inside any stack of this module's wrapper states."""
+    while isinstance(state, (LogState, ShapedState)):
+        state = state.env_state
+    return state
+
+
 def _convert_space(space) -> spaces.Space:
     """A JaxMARL / gymnax space as one of ours (image observations become flat boxes)."""
     kind = type(space).__name__
@@ -166,7 +175,10 @@ class JaxMARLAdapter(MultiAgentEnv):
         return self._flat(self.inner.get_obs(state.inner))
 
     def get_avail_actions(self, state):
-        return self.inner.get_avail_actions(state.inner)
+        try:
+            return self.inner.get_avail_actions(state.inner)
+        except NotImplementedError:  # e.g. JaxMARL's MPE: every action is always legal
+            return super().get_avail_actions(state)
 
     def get_global_state(self, state):
         if hasattr(self.inner, "get_world_state"):
@@ -191,3 +203,85 @@ def make_jaxmarl(env_id: str, **kwargs):
         raise ValueError(f"unknown JaxMARL environment {env_id!r}; JaxMARL has: {', '.join(jaxmarl.registered_envs)}")
     success_fn = _smax_won if "SMAX" in env_id else None
     return JaxMARLAdapter(jaxmarl.make(env_id, **kwargs), success_fn=success_fn)
+
+
+@struct.dataclass
+class ShapedState:
+    env_state: Any
+    reward_index: jax.Array  # int32: which of the extra reward functions this env uses
+    shaping_steps: jax.Array  # int32: steps taken since the start of training (survives resets)
+
+
+class ShapedRewardWrapper(Wrapper):
+    """Adds ``weight * reward_fns[i](state, action, next_state)`` to the task reward.
+
+    SemDiv trains a teammate on the task reward plus an LLM-generated reward
+    whose weight decays linearly from ``initial_weight`` to 0 over
+    ``decay_steps`` environment steps of each env (all envs step together, so
+    this is the training progress). ``reward_fns`` is a tuple of jittable
+    ``fn(state, action_dict, next_state) -> [num_agents]`` (``next_state`` before
+    any auto-reset); ``reward_index`` in the state picks one with ``lax.switch``,
+    so several candidate rewards train in one vmapped program (set it with
+    :meth:`with_reward_index`). ``infos`` gain ``task_reward`` and
+    ``shaping_reward`` (means over agents, unweighted) and ``shaping_weight``.
+    """
+
+    def __init__(self, env, reward_fns, decay_steps: int, initial_weight: float = 1.0):
+        super().__init__(env)
+        if not reward_fns:
+            raise ValueError("ShapedRewardWrapper needs at least one reward function")
+        self.reward_fns = tuple(reward_fns)
+        self.decay_steps = max(int(decay_steps), 1)
+        self.initial_weight = float(initial_weight)
+
+    def _inner(self, state):
+        return state.env_state if isinstance(state, ShapedState) else state
+
+    @partial(jax.jit, static_argnums=(0,))
+    def reset(self, key):
+        obs, env_state = self._env.reset(key)
+        return obs, ShapedState(env_state, jnp.int32(0), jnp.int32(0))
+
+    @staticmethod
+    def with_reward_index(state: ShapedState, index) -> ShapedState:
+        return state.replace(reward_index=jnp.asarray(index, jnp.int32))
+
+    def weight(self, shaping_steps):
+        return self.initial_weight * jnp.clip(1.0 - shaping_steps / self.decay_steps, 0.0, 1.0)
+
+    @partial(jax.jit, static_argnums=(0,))
+    def step(self, key, state: ShapedState, actions, reset_state=None):
+        key, key_reset = jax.random.split(key)
+        obs, next_state, rewards, dones, infos = self._env.step_env(key, state.env_state, actions)
+        extra = jax.lax.switch(
+            state.reward_index, [lambda s, a, n, f=f: jnp.asarray(f(s, a, n), jnp.float32) for f in self.reward_fns],
+            state.env_state, actions, next_state,
+        )
+        weight = self.weight(state.shaping_steps)
+        task = jnp.stack([rewards[a] for a in self._env.agents])
+        shaped = {a: rewards[a] + weight * extra[i] for i, a in enumerate(self._env.agents)}
+        infos = dict(infos, task_reward=task.mean(), shaping_reward=extra.mean(), shaping_weight=weight)
+        if reset_state is None:
+            obs_re, state_re = self._env.reset(key_reset)
+        else:
+            state_re, obs_re = reset_state, self._env.get_obs(reset_state)
+        done = dones["__all__"]
+        env_state = select_tree(done, state_re, next_state)
+        if getattr(self._env, "obs_from_state", False):
+            obs = self._env.get_obs(env_state)
+        else:
+            obs = select_tree(done, obs_re, obs)
+        new_state = ShapedState(env_state, state.reward_index, state.shaping_steps + 1)
+        return obs, new_state, shaped, dones, infos
+
+    def step_env(self, key, state, actions):
+        raise NotImplementedError("ShapedRewardWrapper handles resets itself; call step")
+
+    def get_obs(self, state):
+        return self._env.get_obs(self._inner(state))
+
+    def get_global_state(self, state):
+        return self._env.get_global_state(self._inner(state))
+
+    def get_avail_actions(self, state):
+        return self._env.get_avail_actions(self._inner(state))
