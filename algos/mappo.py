@@ -40,6 +40,7 @@ from flax import struct
 
 import jaxmarl_sem
 from jaxmarl_sem import distributed
+from algos.league import LeagueConfig, make_league, teams
 from jaxmarl_sem.networks import Actor, Critic, initial_hidden
 from jaxmarl_sem.policy import FrozenPolicy
 from jaxmarl_sem.run import Trainer
@@ -71,10 +72,16 @@ class PPOConfig:
     critic_hidden: Tuple[int, ...] = (64, 64)
     activation: str = "tanh"
     recurrent: bool = False
+    network: str = "mlp"  # "entity": Global Entity Encoder in front of the actor (env.entity_view)
     controlled_agents: Optional[Tuple[str, ...]] = None  # default: all agents
+    league: LeagueConfig = LeagueConfig()  # self-play league + dense-reward curriculum (two-team envs)
 
     def __post_init__(self):
-        choices = {"critic": ("global", "local"), "lr_schedule": ("constant", "linear", "adaptive_kl")}
+        choices = {
+            "critic": ("global", "local"),
+            "lr_schedule": ("constant", "linear", "adaptive_kl"),
+            "network": ("mlp", "entity"),
+        }
         for field, valid in choices.items():
             if getattr(self, field) not in valid:
                 raise ValueError(f"algo.{field}={getattr(self, field)!r}; choose one of {', '.join(valid)}")
@@ -118,7 +125,16 @@ def make_trainer(
     updates_per_chunk: int,
     partner: FrozenPolicy | None = None,
     partner_params: Any = None,
+    update_hook=None,
+    partner_init=None,
 ) -> Trainer:
+    """Build the training program.
+
+    ``partner`` acts for the agents outside ``cfg.controlled_agents`` with
+    ``partner_params``, or with ``partner_init(initial_actor_params)`` when
+    given. ``update_hook(runner, traj_info, metrics) -> (runner, metrics)`` runs
+    inside the jitted update, after learning (the league grows its pool there).
+    """
     env = LogWrapper(env)
     agents = tuple(cfg.controlled_agents or env.agents)
     unknown = sorted(set(agents) - set(env.agents))
@@ -136,7 +152,10 @@ def make_trainer(
     action_dim = act_space.n if discrete else int(np.prod(act_space.shape))
     agent_index = jnp.asarray([env.agents.index(a) for a in agents])
 
-    actor = Actor(action_dim, discrete, cfg.actor_hidden, cfg.activation, cfg.recurrent)
+    entity_view = getattr(env, "entity_view", None) if cfg.network == "entity" else None
+    if cfg.network == "entity" and entity_view is None:
+        raise ValueError(f"algo.network=entity needs an env with entity_view(); {env.name} has none")
+    actor = Actor(action_dim, discrete, cfg.actor_hidden, cfg.activation, cfg.recurrent, entity_view)
     critic = Critic(cfg.critic_hidden, cfg.activation, cfg.recurrent)
     steps_per_update = num_envs * cfg.num_steps
     num_updates = max(1, -(-cfg.total_env_steps // steps_per_update))
@@ -200,7 +219,7 @@ def make_trainer(
             episode_start=starts,
             actor_h=actor_h,
             critic_h=critic_h,
-            partner_params=partner_params,
+            partner_params=partner_init(params["actor"]) if partner_init else partner_params,
             partner_carry=partner.init_carry(num_envs) if partner else (),
             key=key,
             update=jnp.int32(0),
@@ -244,6 +263,8 @@ def make_trainer(
             reward=jnp.stack([rewards[a] for a in agents], axis=1),
             done=done,
             info={
+                # Per-env scalars of the env (e.g. goals), for update hooks such as the league's.
+                **{k: v for k, v in infos.items() if getattr(v, "shape", None) == (num_envs,)},
                 "returned_episode": infos["returned_episode"],
                 "return": infos["returned_episode_returns"][:, agent_index].mean(-1),
                 "length": infos["returned_episode_length"],
@@ -350,6 +371,8 @@ def make_trainer(
                 "lr": lr,
             }
         )
+        if update_hook is not None:
+            runner, metrics = update_hook(runner, traj.info, metrics)
         return runner, metrics
 
     def chunk(runner):
@@ -383,8 +406,9 @@ def make_policy(cfg: PPOConfig, env, agents=None, deterministic: bool = False) -
     agents = tuple(agents or cfg.controlled_agents or env.agents)
     act_space = env.action_space(agents[0])
     discrete = hasattr(act_space, "n")
+    entity_view = getattr(env, "entity_view", None) if cfg.network == "entity" else None
     actor = Actor(act_space.n if discrete else int(np.prod(act_space.shape)), discrete, cfg.actor_hidden,
-                  cfg.activation, cfg.recurrent)
+                  cfg.activation, cfg.recurrent, entity_view)
     n = len(agents)
 
     def init_carry(num_envs):
@@ -414,8 +438,25 @@ def policy_params(runner: RunnerState):
     return runner.params["actor"]
 
 
+def make_league_trainer(cfg: PPOConfig, env, updates_per_chunk: int) -> Trainer:
+    """MAPPO for the blue team against the self-play league (pool of past selves + scripted bot)."""
+    from envs.ssl.bot import bot_actions_dict  # the league's bot is the SSL scripted bot
+
+    blue, yellow = teams(env)
+    if cfg.recurrent:
+        raise ValueError("the league needs a feed-forward actor (algo.recurrent=false)")
+    cfg = dataclasses.replace(cfg, controlled_agents=tuple(blue))
+    opponent = make_policy(cfg, env, agents=yellow)
+    partner, partner_init, hook = make_league(
+        cfg.league, env, cfg.num_envs, opponent, lambda state: bot_actions_dict(env, state, team=1)
+    )
+    return make_trainer(cfg, env, updates_per_chunk, partner=partner, partner_init=partner_init, update_hook=hook)
+
+
 def build(run_cfg) -> Trainer:
     env = jaxmarl_sem.make(run_cfg.env_name, **run_cfg.env_kwargs)
+    if run_cfg.algo.league.enabled:
+        return make_league_trainer(run_cfg.algo, env, run_cfg.logging.updates_per_chunk)
     return make_trainer(run_cfg.algo, env, run_cfg.logging.updates_per_chunk)
 
 

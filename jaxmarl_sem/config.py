@@ -76,9 +76,20 @@ def _explain(err: Exception, config_dir: Path, config_name: str, overrides: list
     return message.replace("\n\n", "\n").replace("\t", "  ").strip()
 
 
+def _writable(node: DictConfig) -> DictConfig:
+    """Frozen dataclasses give read-only nodes (nested ones too); only the final object is frozen."""
+    OmegaConf.set_readonly(node, False)
+    for key in node.keys():
+        child = node._get_node(key)
+        if isinstance(child, DictConfig):
+            _writable(child)
+    return node
+
+
 def _check_dataclass(node: DictConfig, schema: type, where: str) -> Any:
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(schema), node)
+        base = _writable(OmegaConf.structured(schema))
+        merged = OmegaConf.merge(base, node)
         obj = OmegaConf.to_object(merged)
         # Lists become tuples so that configs stay hashable (usable as static jit arguments).
         lists = {f.name: _tuples(getattr(obj, f.name)) for f in dataclasses.fields(obj) if isinstance(getattr(obj, f.name), list)}

@@ -10,6 +10,9 @@ dummy hidden state of width 1 so that algorithms need not branch on the kind.
   legal actions) for discrete spaces, ``MultivariateNormalDiag`` with a learned
   state-independent log-std for continuous ones.
 * :class:`Critic` outputs a value ``[T, B]``.
+* :class:`EntityEncoder` (Global Entity Encoder) turns an observation of an ego
+  robot and a variable set of other robots into a fixed-length feature; actors
+  and critics use it when given the env's ``entity_view``.
 * :class:`QNetwork` (VDN) outputs per-action values, optionally one head per
   teammate (SemDiv's multi-head agent, heads selected by index).
 """
@@ -73,15 +76,45 @@ class ScannedGRU(nn.Module):
         return jnp.zeros((batch, features), jnp.float32)
 
 
+class EntityEncoder(nn.Module):
+    """Global Entity Encoder (MARLadona / TRAPS): permutation- and count-invariant features.
+
+    ``entity_view(x) -> (ego [..., d_ego], entities [..., K, d_ent], mask [..., K])``
+    splits a flat observation. A shared MLP encodes every (entity, ego) pair,
+    a masked max-pool over the K entities gives a fixed-length feature, and the
+    output is ``concat(ego, pooled)``. With no entity present the pool is 0.
+    The same parameters therefore serve any number of robots (1v1 to 3v3 and
+    beyond) and any order of them.
+    """
+
+    entity_view: Callable
+    hidden: Sequence[int] = (128, 128)
+    activation: str = "elu"
+
+    @nn.compact
+    def __call__(self, x):
+        ego, entities, mask = self.entity_view(x)
+        pairs = jnp.concatenate([entities, jnp.broadcast_to(ego[..., None, :], entities.shape[:-1] + ego.shape[-1:])], -1)
+        encoded = MLP(self.hidden, self.activation)(pairs)  # [..., K, H]
+        mask = mask.astype(bool)[..., None]
+        pooled = jnp.max(jnp.where(mask, encoded, -jnp.inf), axis=-2)
+        pooled = jnp.where(jnp.any(mask, axis=-2), pooled, 0.0)
+        return jnp.concatenate([ego, pooled], axis=-1)
+
+
 class Torso(nn.Module):
-    """MLP, then (if ``recurrent``) a GRU: the shared feature extractor."""
+    """(Entity encoder,) MLP, then (if ``recurrent``) a GRU: the shared feature extractor."""
 
     hidden: Sequence[int]
     activation: str
     recurrent: bool
+    entity_view: Callable | None = None  # set: a Global Entity Encoder first
+    entity_hidden: Sequence[int] = (128, 128)
 
     @nn.compact
     def __call__(self, hidden, x, done):
+        if self.entity_view is not None:
+            x = EntityEncoder(self.entity_view, self.entity_hidden, self.activation)(x)
         x = MLP(self.hidden, self.activation)(x)
         if self.recurrent:
             hidden, x = ScannedGRU(self.hidden[-1])(hidden, x, done)
@@ -98,10 +131,11 @@ class Actor(nn.Module):
     hidden: Sequence[int] = (64, 64)
     activation: str = "tanh"
     recurrent: bool = False
+    entity_view: Callable | None = None
 
     @nn.compact
     def __call__(self, hidden, x, done, avail=None):
-        hidden, z = Torso(self.hidden, self.activation, self.recurrent)(hidden, x, done)
+        hidden, z = Torso(self.hidden, self.activation, self.recurrent, self.entity_view)(hidden, x, done)
         out = dense(self.action_dim, scale=0.01)(z)
         if self.discrete:
             if avail is not None:
@@ -115,10 +149,11 @@ class Critic(nn.Module):
     hidden: Sequence[int] = (64, 64)
     activation: str = "tanh"
     recurrent: bool = False
+    entity_view: Callable | None = None
 
     @nn.compact
     def __call__(self, hidden, x, done):
-        hidden, z = Torso(self.hidden, self.activation, self.recurrent)(hidden, x, done)
+        hidden, z = Torso(self.hidden, self.activation, self.recurrent, self.entity_view)(hidden, x, done)
         return hidden, dense(1, scale=1.0)(z)[..., 0]
 
 

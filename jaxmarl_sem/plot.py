@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import warnings
 from collections import defaultdict
 from pathlib import Path
 
@@ -41,7 +42,8 @@ def plot_runs(run_dirs, out: Path, metric: str = "return", labels=None, smooth: 
             kernel = np.ones(smooth) / smooth
             values = np.array([np.convolve(np.nan_to_num(v), kernel, mode="same") for v in values])
         label = labels[i] if labels else Path(run_dir).name
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns (no episode finished yet)
             ax.plot(steps, np.nanmean(values, 0), label=label)
             if values.shape[0] > 1:
                 ax.fill_between(steps, np.nanmin(values, 0), np.nanmax(values, 0), alpha=0.2)

@@ -20,6 +20,8 @@ def test_env_config_lists_every_keyword_with_its_default(path):
     name = cfg.pop("name")
     assert name == path.stem
     defaults = jaxmarl_sem.valid_kwargs(name)
+    # Keywords whose defaults are objects (e.g. the SSL field geometry) are not configurable from YAML.
+    defaults = {k: v for k, v in defaults.items() if v is None or isinstance(v, (bool, int, float, str, tuple, dict))}
     assert set(cfg) == set(defaults), f"{path.name} keys differ from make({name!r}) keywords"
     for key, value in cfg.items():
         assert _tuples(value) == defaults[key], f"{path.name}: {key}={value!r} but the env default is {defaults[key]!r}"

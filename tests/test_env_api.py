@@ -5,6 +5,8 @@ inside their spaces, auto-reset at episode end, finite values, documented
 state fields.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -18,14 +20,18 @@ NUM_STEPS = 40
 
 # Environments whose registered defaults are too heavy for a CPU smoke test get
 # smaller settings here; everything else runs as registered.
-SMOKE_KWARGS: dict[str, dict] = {}
+SMOKE_KWARGS: dict[str, dict] = {
+    name: {"time_limit": 20} for name in ("ssl_1v1", "ssl_2v2", "ssl_3v3", "football_3v1_keeper")
+}
 
 
 def env_names():
     return jaxmarl_sem.registered_envs()
 
 
+@functools.lru_cache(maxsize=None)
 def make(name):
+    # One instance per env, so jitted functions (static on the env) compile once for all tests.
     return jaxmarl_sem.make(name, **SMOKE_KWARGS.get(name, {}))
 
 
@@ -36,9 +42,13 @@ def random_actions(env, key, batch):
     }
 
 
+@functools.lru_cache(maxsize=None)
+def batched(env):
+    return jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+
 def rollout(env, key):
-    reset = jax.jit(jax.vmap(env.reset))
-    step = jax.jit(jax.vmap(env.step))
+    reset, step = batched(env)
     key, k_reset = jax.random.split(key)
     obs, state = reset(jax.random.split(k_reset, NUM_ENVS))
 

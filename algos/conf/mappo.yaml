@@ -3,6 +3,7 @@ defaults:
   - env: lbf
   - algo: mappo
   - logging: default
+  - optional tuning: ${algo}_${env}   # per-(algo, env) settings, e.g. tuning/mappo_ssl_3v3.yaml
   - _self_
 
 seed: 0

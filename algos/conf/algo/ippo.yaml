@@ -20,4 +20,14 @@ actor_hidden: [64, 64]
 critic_hidden: [64, 64]
 activation: tanh
 recurrent: false
+network: mlp            # entity: Global Entity Encoder actor (envs with entity_view, e.g. SSL)
 controlled_agents: null
+league:                 # self-play league + dense-reward curriculum for two-team envs (algos/league.py)
+  enabled: false
+  pool_size: 4
+  bot_fraction: 0.25
+  join_win_rate: 0.6
+  min_episodes: 16
+  curriculum: true
+  curriculum_win_rate: 0.5
+  ema: 0.9
