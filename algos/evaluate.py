@@ -61,6 +61,60 @@ def evaluate(env, policy, params, num_episodes: int, key, partner=None, partner_
     return {"return": ret.mean(), "success": success.mean(), "episode_length": length.mean()}
 
 
+def episode_limit(env) -> int:
+    for name in ("time_limit", "episode_length", "max_steps"):
+        if hasattr(env, name):
+            return int(getattr(env, name))
+    raise ValueError(f"{env.name} exposes no time_limit/episode_length; pass max_steps")
+
+
+def collect_episodes(env, policy, params, num_episodes: int, key, partner=None, partner_params=None,
+                     max_steps: int | None = None):
+    """Play one episode in each of ``num_episodes`` envs and keep every state (no auto-reset).
+
+    Returns ``(states, actions, length, success)``: states stacked ``[T + 1, N]``
+    (a finished episode's last state is repeated), actions ``[T, N]`` per agent,
+    the episode lengths ``[N]`` and successes ``[N]``, with ``T = max_steps``.
+    :func:`episode` cuts one episode out for ``env.summarise_trajectory``.
+    """
+    max_steps = max_steps or episode_limit(env)
+    key, k_reset = jax.random.split(key)
+    obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
+    carry0 = (obs, state, policy.init_carry(num_episodes), partner.init_carry(num_episodes) if partner else (),
+              jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,), bool), jnp.zeros((num_episodes,), bool),
+              jnp.zeros((num_episodes,), jnp.int32))
+
+    def step(carry, key):
+        obs, state, p_carry, q_carry, start, finished, success, length = carry
+        k_act, k_partner, k_step = jax.random.split(key, 3)
+        p_carry, actions = policy.act(params, p_carry, obs, start, k_act, state)
+        if partner is not None:
+            q_carry, extra = partner.act(partner_params, q_carry, obs, start, k_partner, state)
+            actions = {**actions, **extra}
+        new_obs, new_state, _, dones, infos = jax.vmap(env.step_env)(
+            jax.random.split(k_step, num_episodes), state, actions
+        )
+        live = ~finished
+        state = jax.tree.map(lambda n, o: jnp.where(live.reshape((-1,) + (1,) * (n.ndim - 1)), n, o), new_state, state)
+        obs = jax.tree.map(lambda n, o: jnp.where(live.reshape((-1,) + (1,) * (n.ndim - 1)), n, o), new_obs, obs)
+        done = dones["__all__"] & live
+        success = success | (done & infos["success"])
+        carry = (obs, state, p_carry, q_carry, jnp.zeros_like(start), finished | done, success, length + live)
+        return carry, (state, actions)
+
+    final, (states, actions) = jax.lax.scan(step, carry0, jax.random.split(key, max_steps))
+    states = jax.tree.map(lambda s0, s: jnp.concatenate([s0[None], s]), state, states)
+    return states, actions, final[7], final[6]
+
+
+def episode(states, actions, length, i: int):
+    """Episode ``i`` of :func:`collect_episodes` as numpy arrays: states ``[L + 1]``, actions ``[L]``."""
+    n = int(length[i])
+    cut_states = jax.tree.map(lambda x: np.asarray(x[: n + 1, i]), states)
+    cut_actions = jax.tree.map(lambda x: np.asarray(x[:n, i]), actions)
+    return cut_states, cut_actions
+
+
 def load_run(run_dir: str | Path):
     """``(module, run_config, env, train_state)`` of a run folder (latest checkpoint)."""
     run_dir = Path(run_dir)

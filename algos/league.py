@@ -77,7 +77,7 @@ def make_league(cfg: LeagueConfig, env, num_envs: int, opponent_policy: FrozenPo
     _, yellow = teams(env)
     num_bot = int(round(cfg.bot_fraction * num_envs))
     num_pool_envs = num_envs - num_bot
-    if cfg.pool_size < 1 or num_pool_envs % cfg.pool_size or (num_pool_envs == 0 and cfg.pool_size):
+    if cfg.pool_size < 1 or num_pool_envs % cfg.pool_size:
         raise ValueError(
             f"algo.num_envs={num_envs} minus the {num_bot} bot envs must split evenly over "
             f"algo.league.pool_size={cfg.pool_size} pool slots"
@@ -88,6 +88,8 @@ def make_league(cfg: LeagueConfig, env, num_envs: int, opponent_policy: FrozenPo
         k_pool, _ = jax.random.split(key)
         bot_states = jax.tree.map(lambda x: x[:num_bot], state)
         bot = jax.vmap(bot_actions)(bot_states)
+        if num_pool_envs == 0:  # bot_fraction = 1: every env faces the scripted bot
+            return carry, bot
 
         def split(x):  # [E, ...] -> [pool_size, group, ...] over the pool envs
             return x[num_bot:].reshape((cfg.pool_size, group) + x.shape[1:])

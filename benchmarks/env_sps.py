@@ -11,7 +11,9 @@ both with auto-reset and uniformly random actions, and the ratio is printed:
 * ``predator_prey``: JaxMARL ``MPE_simple_tag_v3`` (3 predators, 1 prey, 2
   obstacles, discrete actions) vs our one-prey ``predator_prey`` with the prey
   acting as an agent.
-* ``cut``: no peer.
+* ``cut``, SSL scenarios: no peer; for MJX fields the physics steps/s
+  (env steps x sub-steps) are printed too. ``--set robot_shape=capsule``
+  etc. measures the alternative models.
 
 One env-step is one transition of one environment (all agents acting).
 """
@@ -27,6 +29,7 @@ from typing import Callable
 
 import jax
 import jax.numpy as jnp
+import yaml
 
 import jaxmarl_sem
 
@@ -116,6 +119,8 @@ CONFIGS: dict[str, tuple[dict, Callable[[int], Bench] | None]] = {
     ),
     "cut": ({}, None),
 }
+for _ssl in ("ssl_1v1", "ssl_2v2", "ssl_3v3", "football_3v1_keeper"):
+    CONFIGS[_ssl] = ({"obs_noise": True}, None)
 
 
 def measure(bench: Bench, num_envs: int, num_steps: int, repeats: int, seed: int = 0) -> dict:
@@ -160,6 +165,8 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3, help="timed scans; the best is reported")
     parser.add_argument("--no-peer", action="store_true", help="skip the peer implementation")
     parser.add_argument("--json", help="append one JSON line per measurement to this file")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="env keyword overrides, e.g. robot_shape=capsule solver_iterations=1")
     args = parser.parse_args(argv)
 
     if args.env in CONFIGS:
@@ -168,15 +175,23 @@ def main(argv=None):
         kwargs, peer = {}, None
     else:
         parser.error(f"unknown --env {args.env!r}; choose one of {', '.join(sorted(set(CONFIGS) | set(jaxmarl_sem.registered_envs())))}")
-    print(f"# {args.env} on {device_name()}, jax {jax.__version__}, {args.steps} steps x best of {args.repeats}")
+    overrides = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
+    kwargs = {**kwargs, **overrides}
+    substeps = getattr(jaxmarl_sem.make(args.env, **kwargs), "substeps", None)
+    print(f"# {args.env} {overrides or ''} on {device_name()}, jax {jax.__version__}, "
+          f"{args.steps} steps x best of {args.repeats}")
     for n in args.num_envs:
         rows = [measure(ours(args.env, n, **kwargs), n, args.steps, args.repeats)]
+        if substeps:  # MJX envs: physics steps per env step
+            rows[0]["physics_steps_per_s"] = rows[0]["steps_per_s"] * substeps
+            rows[0]["env_kwargs"] = overrides
         if peer is not None and not args.no_peer:
             rows.append(measure(peer(n), n, args.steps, args.repeats))
         for row in rows:
             row.update(env=args.env, device=device_name(), jax=jax.__version__, date=time.strftime("%Y-%m-%d"))
+            physics = f"  {row['physics_steps_per_s']:>14,.0f} physics-steps/s" if "physics_steps_per_s" in row else ""
             print(
-                f"{row['impl']:<34} envs={n:<7} {row['steps_per_s']:>14,.0f} env-steps/s"
+                f"{row['impl']:<34} envs={n:<7} {row['steps_per_s']:>14,.0f} env-steps/s{physics}"
                 f"   (first call {row['first_call_s']:.1f} s)"
             )
             if args.json:

@@ -405,6 +405,21 @@ class CooperativeUnknownTarget(MultiAgentEnv):
 
     # --- centralised critic ---------------------------------------------------------------
 
+    def summarise_trajectory(self, states, actions=None) -> str:
+        """Final distance of each robot to its target, and the symbols each robot broadcast."""
+        pos, tgt = np.asarray(states.robot_pos), np.asarray(states.target_pos[0])
+        own = np.asarray(states.robot_target[0])
+        lines = [f"Episode of {len(pos) - 1} steps, {self.n_robots} robots, {self.n_targets} targets, "
+                 f"vocabulary of {self.vocab_size} symbols."]
+        symbols = np.asarray(states.last_symbol)[1:]
+        for i in range(self.n_robots):
+            start, end = np.abs(pos[0, i] - tgt[own[i]]).sum(), np.abs(pos[-1, i] - tgt[own[i]]).sum()
+            said = np.bincount(symbols[:, i], minlength=self.vocab_size + 1)
+            top = ", ".join(f"symbol {k} x{said[k]}" for k in np.argsort(-said)[:3] if said[k] and k)
+            lines.append(f"robot {i} (target {int(own[i])}): distance {start:.2f} -> {end:.2f}; said "
+                         + (top or "nothing"))
+        return "\n".join(lines)
+
     def get_global_state(self, state: CUTState) -> jax.Array:
         """1-D float32: ``robot_pos`` (2 n_r), ``robot_vel`` (2 n_r), ``target_pos`` (2 n_t),
         one-hot ``robot_target`` (n_r n_t), one-hot ``known_robot`` (n_r n_r), one-hot

@@ -96,6 +96,7 @@ from typing import Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from jaxmarl_sem.environment import MultiAgentEnv, State
@@ -434,6 +435,35 @@ class LevelBasedForaging(MultiAgentEnv):
         used = jnp.any(onehot, axis=1)[..., None]
         empty = jnp.array([-1, -1, 0], jnp.int32)
         return jnp.where(used, filled, empty).reshape(triples.shape[0], slots * 3)
+
+    def summarise_trajectory(self, states, actions=None) -> str:
+        """Start and end positions, each agent's path, and which agents collected which food when."""
+        pos = np.asarray(states.agent_pos)
+        eaten = np.asarray(states.food_eaten)
+        food_pos, food_level = np.asarray(states.food_pos[0]), np.asarray(states.food_level[0])
+        g = self.grid_size - 1
+        corner = {(0, 0): "top-left", (0, g): "top-right", (g, 0): "bottom-left", (g, g): "bottom-right"}
+
+        def where(cell):
+            name = corner.get(tuple(int(v) for v in cell))
+            return f"({int(cell[0])},{int(cell[1])})" + (f" ({name} corner)" if name else "")
+
+        lines = [f"Episode of {len(pos) - 1} steps on a {self.grid_size}x{self.grid_size} grid (row, col)."]
+        for i, agent in enumerate(self.agents):
+            path = [where(pos[0, i])]
+            for t in range(1, len(pos)):
+                if (pos[t, i] != pos[t - 1, i]).any():
+                    path.append(f"({int(pos[t, i, 0])},{int(pos[t, i, 1])})")
+            lines.append(f"{agent} (level {int(np.asarray(states.agent_level)[0, i])}) moved " + " -> ".join(path))
+        for t in range(1, len(pos)):
+            for f in np.flatnonzero(eaten[t] & ~eaten[t - 1]):
+                near = [a for i, a in enumerate(self.agents) if np.abs(pos[t, i] - food_pos[f]).sum() == 1]
+                lines.append(
+                    f"step {t}: {' and '.join(near)} collected the level-{int(food_level[f])} food at {where(food_pos[f])}"
+                )
+        if not (eaten[-1] & ~eaten[0]).any():
+            lines.append("No food was collected.")
+        return "\n".join(lines)
 
     def get_global_state(self, state):
         g = max(self.grid_size - 1, 1)

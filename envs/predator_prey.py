@@ -553,6 +553,31 @@ class PredatorPrey(MultiAgentEnv):
             obs.update({a: obs_prey[j] for j, a in enumerate(self.prey)})
         return obs
 
+    def summarise_trajectory(self, states, actions=None) -> str:
+        """Captures (which prey, by which predators, when) and which prey each predator chased."""
+        pos = np.asarray(states.pos)  # [T+1, E, 2]
+        P, N = self.num_predators, self.num_prey
+        names = [("large" if large else "small") + f" prey {j}" for j, large in enumerate(self.prey_large_np)]
+        lines = [f"Episode of {len(pos) - 1} steps."]
+        pred, prey = pos[:, :P], pos[:, P:P + N]
+        dist = np.linalg.norm(pred[:, :, None] - prey[:, None], axis=-1)  # [T+1, P, N]
+        touching = dist < self.size[:P, None] + self.size[None, P:P + N]
+        for i, predator in enumerate(self.predators):
+            nearest = np.bincount(dist[1:, i].argmin(-1), minlength=N)
+            j = int(nearest.argmax())
+            lines.append(f"{predator} was nearest to the {names[j]} on {nearest[j]} of {len(pos) - 1} steps"
+                         f" and ended {dist[-1, i, j]:.2f} from it.")
+        caught = False
+        for t in range(1, len(pos)):
+            for j in range(N):
+                who = [self.predators[i] for i in range(P) if touching[t, i, j]]
+                if len(who) >= self.catchers_needed[j]:
+                    lines.append(f"step {t}: {' and '.join(who)} captured the {names[j]}.")
+                    caught = True
+        if not caught:
+            lines.append("No prey was captured.")
+        return "\n".join(lines)
+
     def get_global_state(self, state: PredatorPreyState) -> jax.Array:
         return jnp.concatenate(
             [

@@ -32,6 +32,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from jaxmarl_sem.spaces import Box, Space
@@ -129,6 +130,16 @@ class MultiAgentEnv:
     def global_state_space(self) -> Space:
         size = sum(int(jnp.prod(jnp.array(self.observation_space(a).shape))) for a in self.agents)
         return Box(-jnp.inf, jnp.inf, (size,))
+
+    def summarise_trajectory(self, states, actions: dict | None = None) -> str:
+        """Key events of one episode as text (for LLM prompts), computed on the host.
+
+        ``states`` is the episode's states stacked over time (leading axis
+        ``T + 1``: the reset state, then the state after each step, before any
+        auto-reset), ``actions`` maps agents to ``[T, ...]``. Environments
+        override this with the events that matter to them.
+        """
+        return f"An episode of {int(np.asarray(states.step)[-1])} steps."
 
     @property
     def state_doc(self) -> str:
