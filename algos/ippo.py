@@ -5,7 +5,7 @@
 IPPO is MAPPO with ``critic=local``; the algorithm lives in :mod:`algos.mappo`.
 """
 
-from algos.mappo import CONFIG_DIR, SCHEMA, PPOConfig, make_policy, make_trainer, policy_params  # noqa: F401
+from algos.mappo import CONFIG_DIR, SCHEMA, PPOConfig, build, make_policy, make_trainer, policy_params  # noqa: F401
 
 
 def main(argv=None):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Callable
@@ -15,6 +16,11 @@ def run_cli(config_dir: Path, config_name: str, schema: type, build: Callable[[R
     from jaxmarl_sem.run import train
 
     argv = sys.argv[1:] if argv is None else argv
+    if os.environ.get("JAX_COORDINATOR_ADDRESS"):
+        # Multi-host: every host runs the same command; JAX_NUM_PROCESSES / JAX_PROCESS_ID say who is who.
+        import jax
+
+        jax.distributed.initialize()
     if any(a in ("-h", "--help") for a in argv):
         print(f"usage: python -m algos.{config_name} [key=value ...]   (Hydra override syntax)")
         print(f"config: {Path(config_dir) / (config_name + '.yaml')}; groups: env, algo, logging")

@@ -9,11 +9,13 @@ the all-reduce that averages gradients, so the same program runs on one device
 and on N. Algorithms keep their minibatch shuffles inside each device's share
 (``shard_local_permutation``) so that no environment data crosses devices.
 
-Multi-host: start every host with ``jax.distributed.initialize()`` (it reads
-``JAX_COORDINATOR_ADDRESS``, ``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID``, or the
-cluster's own variables under SLURM / Open MPI) before anything else touches
-JAX; ``jax.devices()`` then spans all hosts and ``batch_mesh(global_devices=True)``
-shards the batch over every GPU of the job. Each host runs the same command.
+Multi-host: run the same command on every host with ``JAX_COORDINATOR_ADDRESS``
+(``host:port`` of process 0), ``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID`` set;
+the entry points then call ``jax.distributed.initialize()`` before anything else
+touches JAX, ``jax.devices()`` spans all hosts, and the host loop shards the
+batch over every GPU of the job (``batch_mesh(global_devices=True)``). Under
+SLURM or Open MPI, ``jax.distributed.initialize()`` reads the cluster's own
+variables instead.
 """
 
 from __future__ import annotations

@@ -206,7 +206,7 @@ def train(cfg: RunConfig, trainer: Trainer, on_chunk: Callable | None = None):
         }
         _atomic_write(run_dir / "meta.yaml", yaml.safe_dump(meta, sort_keys=False))
 
-    mesh = distributed.batch_mesh()
+    mesh = distributed.batch_mesh(global_devices=jax.process_count() > 1)
     seeds = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.num_seeds)
     init = jax.jit(jax.vmap(trainer.init))
     state = init(seeds)
