@@ -11,7 +11,6 @@ rate. :func:`evaluate` is the library entry point.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 from pathlib import Path
 
@@ -21,8 +20,7 @@ import numpy as np
 import yaml
 
 import jaxmarl_sem
-from jaxmarl_sem.config import load_saved_config
-from jaxmarl_sem.run import load_checkpoint
+from jaxmarl_sem.run import load_run
 
 
 def evaluate(env, policy, params, num_episodes: int, key, partner=None, partner_params=None, max_steps: int = 10_000):
@@ -115,21 +113,6 @@ def episode(states, actions, length, i: int):
     return cut_states, cut_actions
 
 
-def load_run(run_dir: str | Path):
-    """``(module, run_config, env, train_state)`` of a run folder (latest checkpoint)."""
-    run_dir = Path(run_dir)
-    meta = yaml.safe_load((run_dir / "meta.yaml").read_text())
-    module = importlib.import_module(f"algos.{meta['entry_point']}")
-    raw = yaml.safe_load((run_dir / "config.yaml").read_text())
-    cfg = load_saved_config(raw, meta["entry_point"], module.SCHEMA)
-    env = jaxmarl_sem.make(cfg.env_name, **cfg.env_kwargs)
-    trainer = module.make_trainer(cfg.algo, env, cfg.logging.updates_per_chunk)
-    seeds = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.num_seeds)
-    like = jax.eval_shape(jax.vmap(trainer.init), seeds)
-    state, _ = load_checkpoint(run_dir, like)
-    return module, cfg, env, state
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description="Evaluate the latest checkpoint of a training run.")
     parser.add_argument("run_dir")
@@ -138,11 +121,14 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     module, cfg, env, state = load_run(args.run_dir)
-    policy = module.make_policy(cfg.algo, env, **({"deterministic": True} if args.deterministic else {}))
+    agents, partner, partner_params = None, None, None
+    if hasattr(module, "evaluation_opponent"):  # e.g. league runs are evaluated against the scripted bot
+        agents, partner, partner_params = module.evaluation_opponent(cfg.algo, env)
+    policy = module.make_policy(cfg.algo, env, agents=agents, **({"deterministic": True} if args.deterministic else {}))
     results = []
     for s in range(cfg.num_seeds):
         params = module.policy_params(jax.tree.map(lambda x: x[s], state))
-        r = evaluate(env, policy, params, args.episodes, jax.random.PRNGKey(args.seed + s))
+        r = evaluate(env, policy, params, args.episodes, jax.random.PRNGKey(args.seed + s), partner, partner_params)
         results.append({k: float(v) for k, v in r.items()})
         print(json.dumps({"seed": s, **results[-1]}))
     mean = {k: float(np.mean([r[k] for r in results])) for k in results[0]}

@@ -5,7 +5,16 @@
 IPPO is MAPPO with ``critic=local``; the algorithm lives in :mod:`algos.mappo`.
 """
 
-from algos.mappo import CONFIG_DIR, SCHEMA, PPOConfig, build, make_policy, make_trainer, policy_params  # noqa: F401
+from algos.mappo import (  # noqa: F401
+    CONFIG_DIR,
+    SCHEMA,
+    PPOConfig,
+    build,
+    evaluation_opponent,
+    make_policy,
+    make_trainer,
+    policy_params,
+)
 
 
 def main(argv=None):

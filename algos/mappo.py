@@ -438,6 +438,19 @@ def policy_params(runner: RunnerState):
     return runner.params["actor"]
 
 
+def evaluation_opponent(cfg: PPOConfig, env):
+    """``(learner_agents, opponent, opponent_params)`` to evaluate a run: league runs play the scripted bot."""
+    if not cfg.league.enabled:
+        return None, None, None
+    from envs.ssl.bot import bot_actions_dict
+    from jaxmarl_sem.policy import scripted_policy
+
+    blue, yellow = teams(env)
+    bot = scripted_policy(yellow, lambda obs, state, key: jax.vmap(lambda s: bot_actions_dict(env, s, team=1))(state),
+                          name="scripted bot")
+    return blue, bot, None
+
+
 def make_league_trainer(cfg: PPOConfig, env, updates_per_chunk: int) -> Trainer:
     """MAPPO for the blue team against the self-play league (pool of past selves + scripted bot)."""
     from envs.ssl.bot import bot_actions_dict  # the league's bot is the SSL scripted bot
@@ -463,7 +476,7 @@ def build(run_cfg) -> Trainer:
 def main(argv=None, config_name: str = "mappo"):
     from jaxmarl_sem.cli import run_cli
 
-    return run_cli(CONFIG_DIR, config_name, PPOConfig, build, argv)
+    return run_cli(CONFIG_DIR, config_name, PPOConfig, build, argv, module=f"algos.{config_name}")
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -11,8 +12,13 @@ from jaxmarl_sem.config import ConfigError, RunConfig, load_config
 from jaxmarl_sem.registry import InvalidEnvironmentArgument
 
 
-def run_cli(config_dir: Path, config_name: str, schema: type, build: Callable[[RunConfig], object], argv=None):
-    """Parse overrides, build the trainer with ``build(cfg)`` and train; bad overrides exit with status 2."""
+def run_cli(config_dir: Path, config_name: str, schema: type, build: Callable[[RunConfig], object], argv=None,
+            module: str = ""):
+    """Parse overrides, build the trainer with ``build(cfg)`` and train; bad overrides exit with status 2.
+
+    ``module`` (e.g. ``"algos.mappo"``) is recorded in the run folder so that
+    :func:`jaxmarl_sem.run.load_run` can rebuild the policy later.
+    """
     from jaxmarl_sem.run import train
 
     argv = sys.argv[1:] if argv is None else argv
@@ -26,7 +32,7 @@ def run_cli(config_dir: Path, config_name: str, schema: type, build: Callable[[R
         print(f"config: {Path(config_dir) / (config_name + '.yaml')}; groups: env, algo, logging")
         return None
     try:
-        cfg = load_config(config_dir, config_name, argv, schema)
+        cfg = dataclasses.replace(load_config(config_dir, config_name, argv, schema), module=module)
         trainer = build(cfg)
     except (ConfigError, InvalidEnvironmentArgument, ValueError) as err:  # validation errors, not bugs
         print(f"error: {err}", file=sys.stderr)

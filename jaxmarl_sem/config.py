@@ -164,6 +164,7 @@ class RunConfig:
     run_dir: str | None
     resume: bool
     raw: dict  # the composed config, for saving in the run folder
+    module: str = ""  # the entry point's module (e.g. "algos.mappo"), recorded in the run folder
 
 
 TOP_LEVEL_KEYS = {"env", "algo", "logging", "seed", "num_seeds", "run_dir", "resume"}

@@ -175,6 +175,31 @@ def load_checkpoint(run_dir: str | Path, like: Any, update: int | None = None) -
         checkpoints.close()
 
 
+def load_run(run_dir: str | Path):
+    """``(module, cfg, env, state)`` of a run folder: its algorithm module, validated config, a fresh
+    env and the training state of the latest checkpoint (every seed, leading seed axis).
+
+    The module recorded in ``meta.yaml`` (e.g. ``algos.mappo``) is imported by name, as the env
+    registry imports envs: it provides ``SCHEMA``, ``build``, ``make_policy`` and ``policy_params``.
+    """
+    import importlib
+
+    from jaxmarl_sem.config import load_saved_config
+    from jaxmarl_sem.registry import make
+
+    run_dir = Path(run_dir)
+    meta = yaml.safe_load((run_dir / "meta.yaml").read_text())
+    module = importlib.import_module(meta["module"])
+    cfg = load_saved_config(yaml.safe_load((run_dir / "config.yaml").read_text()), meta["entry_point"], module.SCHEMA)
+    cfg = dataclasses.replace(cfg, module=meta["module"])
+    env = make(cfg.env_name, **cfg.env_kwargs)
+    trainer = module.build(cfg)
+    seeds = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.num_seeds)
+    like = jax.eval_shape(jax.vmap(trainer.init), seeds)
+    state, _ = load_checkpoint(run_dir, like)
+    return module, cfg, env, state
+
+
 def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     current = dict(cfg.raw)
@@ -199,6 +224,7 @@ def train(cfg: RunConfig, trainer: Trainer, on_chunk: Callable | None = None):
         _atomic_write(run_dir / "config.yaml", yaml.safe_dump(cfg.raw, sort_keys=False))
         meta = {
             "entry_point": cfg.algo_name,
+            "module": cfg.module,
             "env": cfg.env_name,
             "started": time.strftime("%Y-%m-%d %H:%M:%S"),
             "jax": jax.__version__,

@@ -2,15 +2,14 @@
 
 Command line::
 
-    python -m envs.ssl.render [CHECKPOINT_OR_RUN] --out match.mp4 \\
-        [--policy scripted|checkpoint] [--scenario ssl_3v3] [--steps 400] [--seed 0]
+    python -m envs.ssl.render [RUN_DIR] --out match.mp4 \\
+        [--opponent scripted|self] [--scenario ssl_3v3] [--steps 400] [--seed 0]
 
-``--policy scripted`` (the default for now) plays the scripted bot for every
-robot. ``--policy checkpoint CHECKPOINT_OR_RUN`` goes through
-:func:`load_checkpoint_policy`, the single place where loading a trained
-policy plugs in; it raises ``NotImplementedError`` until the training module
-exists. ``.gif`` needs only Pillow; ``.mp4`` needs the ``imageio-ffmpeg``
-package (the CLI writes a ``.gif`` beside it when that is missing).
+With ``RUN_DIR`` (a training run folder), :func:`load_checkpoint_policy`
+restores its latest checkpoint and the greedy learned actor plays blue against
+the scripted bot (or itself); without it the scripted bot plays every robot of
+``--scenario``. ``.gif`` needs only Pillow; ``.mp4`` needs the
+``imageio-ffmpeg`` package (the CLI writes a ``.gif`` when that is missing).
 
 Library use::
 
@@ -52,17 +51,30 @@ def scripted_policy(env: SSLEnv) -> PolicyFn:
     return policy
 
 
-def load_checkpoint_policy(env: SSLEnv, checkpoint_or_run: str) -> PolicyFn:
-    """Policy ``(key, state, obs) -> actions`` from a training checkpoint or run directory.
+def load_checkpoint_policy(run_dir: str, opponent: str = "scripted", seed: int = 0):
+    """``(env, policy)`` from a training run folder: its env, and its learned actor (seed ``seed``,
+    greedy actions) for the blue robots; yellow robots (when they are agents) are played by the
+    scripted bot (``opponent="scripted"``) or by the same actor (``"self"``)."""
+    from jaxmarl_sem.run import load_run
+    from envs.ssl.bot import bot_actions_dict
 
-    Plug-in point for the training module (not written yet): restore the
-    actor parameters from ``checkpoint_or_run`` and return a function that
-    maps each agent's observation to its (deterministic) action.
-    """
-    raise NotImplementedError(
-        f"loading policies from checkpoints ({checkpoint_or_run!r}) needs the training module; "
-        "implement envs.ssl.render.load_checkpoint_policy, or use --policy scripted"
-    )
+    module, cfg, env, state = load_run(run_dir)
+    env = env if not env.obs_noise else type(env)(**{**cfg.env_kwargs, "obs_noise": False})
+    blue = [a for a in env.agents if a.startswith("blue")]
+    yellow = [a for a in env.agents if a.startswith("yellow")]
+    learned = blue + (yellow if opponent == "self" else [])
+    actor = module.make_policy(cfg.algo, env, agents=learned, deterministic=True)
+    params = module.policy_params(jax.tree.map(lambda x: x[seed], state))
+
+    def policy(key, state, obs):
+        batched = jax.tree.map(lambda x: x[None], (obs, state))
+        _, acts = actor.act(params, actor.init_carry(1), batched[0], jnp.zeros((1,), bool), key, batched[1])
+        acts = {a: x[0] for a, x in acts.items()}
+        if yellow and opponent == "scripted":
+            acts.update(bot_actions_dict(env, state, 1))
+        return acts
+
+    return env, policy
 
 
 def rollout_states(env: SSLEnv, policy_fn: PolicyFn, key: jax.Array, steps: int):
@@ -191,25 +203,22 @@ def main(argv=None) -> int:
     from envs.ssl import scenarios
 
     parser = argparse.ArgumentParser(prog="python -m envs.ssl.render", description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoint_or_run", nargs="?", default=None, help="checkpoint file or run directory")
+    parser.add_argument("run_dir", nargs="?", default=None,
+                        help="training run folder (its latest checkpoint plays blue); without it: bot vs bot")
     parser.add_argument("--out", default="match.gif", help="output .gif or .mp4")
-    parser.add_argument("--policy", choices=("scripted", "checkpoint"), default="scripted",
-                        help="scripted bot for every robot (default for now), or CHECKPOINT_OR_RUN's policy")
+    parser.add_argument("--opponent", choices=("scripted", "self"), default="scripted",
+                        help="who plays yellow against a loaded policy")
     parser.add_argument("--scenario", default="ssl_3v3",
                         choices=("ssl_3v3", "ssl_2v2", "ssl_1v1", "football_3v1_keeper"))
     parser.add_argument("--steps", type=int, default=400, help="control steps to simulate")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--fps", type=float, default=None)
     args = parser.parse_args(argv)
-    env = getattr(scenarios, args.scenario)(obs_noise=False)
-    if args.policy == "scripted":
-        if args.checkpoint_or_run:
-            print(f"note: --policy scripted ignores {args.checkpoint_or_run!r}; pass --policy checkpoint to load it")
-        policy = scripted_policy(env)
+    if args.run_dir:
+        env, policy = load_checkpoint_policy(args.run_dir, args.opponent, args.seed)
     else:
-        if not args.checkpoint_or_run:
-            parser.error("--policy checkpoint needs CHECKPOINT_OR_RUN")
-        policy = load_checkpoint_policy(env, args.checkpoint_or_run)
+        env = getattr(scenarios, args.scenario)(obs_noise=False)
+        policy = scripted_policy(env)
     out = args.out
     if out.endswith(".mp4") and importlib.util.find_spec("imageio_ffmpeg") is None:
         out = out[: -len(".mp4")] + ".gif"
