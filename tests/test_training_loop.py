@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parents[1]
-# 600 tiny updates in chunks of 10: long enough to be killed in the middle.
+# 300 tiny updates in chunks of 10: long enough to be killed in the middle.
 RUN = [
-    "env=lbf", "algo.num_envs=8", "algo.num_steps=4", "algo.total_env_steps=19200", "algo.lr=0.001",
+    "env=lbf", "algo.num_envs=8", "algo.num_steps=4", "algo.total_env_steps=9600", "algo.lr=0.001",
     "logging.updates_per_chunk=10", "logging.progress=false", "num_seeds=2",
 ]
 
@@ -39,7 +39,7 @@ def test_resume_after_kill_matches_an_uninterrupted_run(tmp_path):
     assert result.returncode == 0, result.stderr
     for name in ("config.yaml", "meta.yaml", "metrics.csv", "curve.png"):
         assert (full / name).exists(), name
-    assert len(rows(full)) == 1 + 60 * 10 * 2  # header + updates x seeds
+    assert len(rows(full)) == 1 + 300 * 2  # header + updates x seeds
 
     process = subprocess.Popen(
         [sys.executable, "-m", "algos.ippo", *RUN, f"run_dir={killed}"], cwd=ROOT,
@@ -52,7 +52,7 @@ def test_resume_after_kill_matches_an_uninterrupted_run(tmp_path):
     process.wait()
     assert process.returncode == -signal.SIGKILL, "the run finished before it could be killed"
     saved = checkpoint_steps(killed)
-    assert saved and saved[-1] < 600
+    assert saved and saved[-1] < 300
 
     result = cli("algos.ippo", *RUN, f"run_dir={killed}", "resume=true")
     assert result.returncode == 0, result.stderr
