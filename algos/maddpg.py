@@ -28,8 +28,10 @@ forward value is the one-hot of ``argmax(logits + g)``, the gradient that of
 
 Critics. ``Q_i(o_1, .., o_N, a_1, .., a_N)``: the concatenated observations of
 all agents of the env (``env.agents`` order) and the one-hot actions of all of
-them (frozen partners included). Critic target ``r_i + gamma (1 - done)
-Q'_i(o', a')`` with ``a'`` the target actors' straight-through samples for
+them (frozen partners included); ``critic_input="global"`` replaces the
+observations by ``env.get_global_state`` (for CUT it holds the velocities and
+the robot-target associations, which no observation does). Critic target
+``r_i + gamma (1 - done) Q'_i(o', a')`` with ``a'`` the target actors' straight-through samples for
 controlled agents and the actions the frozen partners really took next; the
 episode end is treated as terminal (the CUT horizon T = T_episode = 25). Actor
 loss of agent i: ``-Q_i(o, a_1, .., a_i ~ GS(pi_i(o_i)), .., a_N)`` with the
@@ -67,11 +69,22 @@ the CUT paper's NoComm / Opt communication policies (section 4.3);
 ``algo.handmade_comm=opt|nocomm`` uses them from the command line, learning
 only the movement agents.
 
+On CUT with the defaults (the paper's settings) little is learned: the
+movement observations hold no velocity and the env's motion is undamped, so a
+memoryless movement policy cannot brake (with ``delta=0.02`` the best one is
+barely better than not moving, and knowing the own target is worth little), and
+with ``actor_lr=1e-2`` the hidden ReLUs of the communication actors (two
+distinct inputs each) die within a few hundred gradient steps, so no symbol is
+ever learned. ``tests/test_maddpg.py`` shows communication being learned with
+``delta=0.005``, ``critic_input=global`` and ``actor_lr=2e-3``.
+
 Metrics per update: ``return`` (mean over controlled agents of the episode
 return) and ``team_return`` (sum over all agents of the episode reward, the
 paper's overall reward), ``success`` (NaN when no episode finished in the
 update), ``actor_loss``, ``critic_loss``, ``q_mean`` (means over agents and
-gradient steps, NaN before learning starts), ``episodes``.
+gradient steps, NaN before learning starts), ``episodes``. ``SCHEMA``,
+``build``, ``make_policy``, ``policy_params`` and ``evaluation_opponent`` serve
+``jaxmarl_sem.run.load_run`` and ``algos.evaluate``.
 """
 
 from __future__ import annotations
@@ -89,13 +102,13 @@ import optax
 from flax import struct
 
 import jaxmarl_sem
-from jaxmarl_sem.networks import MLP, dense
 from jaxmarl_sem.policy import FrozenPolicy
 from jaxmarl_sem.run import Trainer
 from jaxmarl_sem.wrappers import LogWrapper
 
 CONFIG_DIR = Path(__file__).parent / "conf"
 HANDMADE_COMM = ("opt", "nocomm")
+ACTIVATIONS = {"relu": nn.relu, "tanh": nn.tanh, "elu": nn.elu, "gelu": nn.gelu}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,6 +131,7 @@ class MADDPGConfig:
     actor_hidden: Tuple[int, ...] = (64, 64)
     critic_hidden: Tuple[int, ...] = (64, 64)
     activation: str = "relu"
+    critic_input: str = "obs"  # "obs": all agents' observations (MADDPG); "global": env.get_global_state
     controlled_agents: Optional[Tuple[str, ...]] = None  # default: all agents
     handmade_comm: Optional[str] = None  # CUT: "opt" | "nocomm" comm agents (section 4.3); learn the others
 
@@ -136,6 +150,10 @@ class MADDPGConfig:
             raise ValueError(f"algo.gamma={self.gamma!r} must be in [0, 1] and algo.tau={self.tau!r} in (0, 1]")
         if self.learning_starts < 0 or self.actor_logit_reg < 0:
             raise ValueError("algo.learning_starts and algo.actor_logit_reg must be >= 0")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"algo.activation={self.activation!r}; choose one of {', '.join(ACTIVATIONS)}")
+        if self.critic_input not in ("obs", "global"):
+            raise ValueError(f"algo.critic_input={self.critic_input!r}; choose obs or global")
         if self.handmade_comm is not None and self.handmade_comm not in HANDMADE_COMM:
             raise ValueError(f"algo.handmade_comm={self.handmade_comm!r}; choose null or one of {HANDMADE_COMM}")
 
@@ -144,16 +162,23 @@ class MADDPGConfig:
 
 
 class MLPHead(nn.Module):
-    """MLP torso, then a linear layer of ``out`` units (actor logits or the critic's Q)."""
+    """``hidden`` ReLU layers, then a linear layer of ``out`` units (actor logits or the critic's Q).
+
+    Glorot-uniform weights and zero biases, the original MADDPG's initialisation. (Not the
+    orthogonal one of ``jaxmarl_sem.networks``: its QR, ``vmap``-ped over stacked agents, can
+    deadlock jaxlib's CPU thread pool when two batched QRs run at once.)
+    """
 
     hidden: Sequence[int]
     out: int
     activation: str = "relu"
-    out_scale: float = 1.0
 
     @nn.compact
     def __call__(self, x):
-        return dense(self.out, self.out_scale)(MLP(self.hidden, self.activation)(x))
+        act = ACTIVATIONS[self.activation]
+        for width in self.hidden:
+            x = act(nn.Dense(width, kernel_init=nn.initializers.glorot_uniform())(x))
+        return nn.Dense(self.out, kernel_init=nn.initializers.glorot_uniform())(x)
 
 
 def gumbel_softmax(key: jax.Array, logits: jax.Array, temperature: float) -> jax.Array:
@@ -272,7 +297,7 @@ def make_trainer(
     controlled_index = jnp.asarray([env.agents.index(a) for a in agents])
     num_envs, num_steps = cfg.num_envs, cfg.num_steps
 
-    actors = {g.name: MLPHead(cfg.actor_hidden, g.n_actions, cfg.activation, out_scale=0.01) for g in groups}
+    actors = {g.name: MLPHead(cfg.actor_hidden, g.n_actions, cfg.activation) for g in groups}
     critic = MLPHead(cfg.critic_hidden, 1, cfg.activation)
     actor_opt = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.actor_lr))
     critic_opt = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.critic_lr))
@@ -292,11 +317,17 @@ def make_trainer(
         add_sequences=True, add_batch_size=num_envs,
     )
 
-    def critic_obs(obs):  # agent dict of [B, d] -> [B, sum d]
-        return jnp.concatenate([obs[a] for a in env.agents], -1)
+    def critic_obs(timestep):  # -> [B, C]: all agents' observations, or the global state
+        if cfg.critic_input == "global":
+            return timestep["global"]
+        return jnp.concatenate([timestep["obs"][a] for a in env.agents], -1)
+
+    def global_state(env_state):  # [E, G], stored only when the critic reads it
+        return {"global": jax.vmap(env.get_global_state)(env_state)} if cfg.critic_input == "global" else {}
 
     def joint_onehot(action):  # [B, N] int -> [B, sum n_actions]
-        return jnp.concatenate([jax.nn.one_hot(action[:, i], n, dtype=jnp.float32) for i, n in enumerate(n_actions)], -1)
+        onehots = [jax.nn.one_hot(action[:, i], n, dtype=jnp.float32) for i, n in enumerate(n_actions)]
+        return jnp.concatenate(onehots, -1)
 
     def q_values(params, x, joint):
         """Q of each agent of a class: stacked params, shared ``x [B, d]``, ``joint [B, D]`` or ``[n, B, D]``."""
@@ -309,7 +340,7 @@ def make_trainer(
     def init(key):
         key, k_env, k_net = jax.random.split(key, 3)
         obs, env_state = jax.vmap(env.reset)(jax.random.split(k_env, num_envs))
-        x = critic_obs(obs)
+        x = critic_obs({"obs": obs} | global_state(env_state))
         j = jnp.zeros((num_envs, int(n_actions.sum())), jnp.float32)
         params = {"actor": {}, "critic": {}}
         for g, k in zip(groups, jax.random.split(k_net, len(groups))):
@@ -324,12 +355,12 @@ def make_trainer(
             "critic": {c: jax.vmap(critic_opt.init)(p) for c, p in params["critic"].items()},
         }
         timestep = {
-            "obs": jax.tree.map(lambda v: v[0], obs),
-            "action": jnp.zeros((env.num_agents,), jnp.int32),
-            "reward": jnp.zeros((env.num_agents,), jnp.float32),
-            "done": jnp.zeros((), bool),
-        }
-        buffer_state = buffer.init(timestep)
+            "obs": obs,
+            "action": jnp.zeros((num_envs, env.num_agents), jnp.int32),
+            "reward": jnp.zeros((num_envs, env.num_agents), jnp.float32),
+            "done": jnp.zeros((num_envs,), bool),
+        } | global_state(env_state)
+        buffer_state = buffer.init(jax.tree.map(lambda v: v[0], timestep))
         buffer_state = buffer_state.replace(current_index=jnp.asarray(buffer_state.current_index).astype(jnp.int32))
         return MADDPGState(
             params=params,
@@ -370,7 +401,7 @@ def make_trainer(
             "action": jnp.stack([actions[a] for a in env.agents], -1),
             "reward": jnp.stack([rewards[a] for a in env.agents], -1).astype(jnp.float32),
             "done": done,
-        }
+        } | global_state(runner.env_state)
         episode_returns = infos["returned_episode_returns"]  # [E, N]
         info = {
             "finished": infos["returned_episode"],
@@ -387,7 +418,7 @@ def make_trainer(
 
     def critic_loss(critic_params, target_params, batch, key):
         first, second = batch.first, batch.second
-        x, x_next = critic_obs(first["obs"]), critic_obs(second["obs"])
+        x, x_next = critic_obs(first), critic_obs(second)
         joint = joint_onehot(first["action"])
         # Next joint action: controlled agents from their target actors, partners as they acted.
         next_joint = joint_onehot(second["action"])
@@ -409,7 +440,7 @@ def make_trainer(
 
     def actor_loss(actor_params, critic_params, batch, key):
         first = batch.first
-        x, joint = critic_obs(first["obs"]), joint_onehot(first["action"])
+        x, joint = critic_obs(first), joint_onehot(first["action"])
         total, losses = 0.0, []
         for g, k in zip(groups, jax.random.split(key, len(groups))):
             logits = actor_logits(actors[g.name], actor_params[g.name], class_obs(first["obs"], g))  # [n, B, A]
@@ -471,7 +502,10 @@ def make_trainer(
         )
         finished = info["finished"]
         count = finished.sum()
-        episode_mean = lambda x: jnp.where(count > 0, (x * finished).sum() / jnp.maximum(count, 1), jnp.nan)  # noqa: E731
+
+        def episode_mean(x):
+            return jnp.where(count > 0, (x * finished).sum() / jnp.maximum(count, 1), jnp.nan)
+
         metrics = dict(stats)
         metrics.update(
             {
@@ -522,7 +556,7 @@ def make_policy(cfg: MADDPGConfig, env, agents=None, deterministic: bool = True)
     if set(agents) - set(trained):
         raise ValueError(f"agents {sorted(set(agents) - set(trained))} have no trained actor (trained: {trained})")
     groups, _ = agent_classes(env, trained)
-    actors = {g.name: MLPHead(cfg.actor_hidden, g.n_actions, cfg.activation, out_scale=0.01) for g in groups}
+    actors = {g.name: MLPHead(cfg.actor_hidden, g.n_actions, cfg.activation) for g in groups}
 
     def act(params, carry, obs, done, key, state):
         actions = {}
@@ -562,44 +596,19 @@ def handmade_comm_policy(env, kind: str) -> FrozenPolicy:
     return FrozenPolicy(tuple(cut.comm_agents), act, name=kind)
 
 
-def make_evaluate(cfg: MADDPGConfig, env, num_episodes: int = 100, partner: FrozenPolicy | None = None,
-                  deterministic: bool = True):
-    """``evaluate(actor_params, key, partner_params=None) -> metrics``: ``num_episodes`` validation episodes.
+SCHEMA = MADDPGConfig
 
-    Played in parallel with the trained actors (``argmax`` unless ``deterministic=False``) and the
-    partner for the other agents; returns the mean ``team_return`` (the paper's validation reward
-    R_val), ``return`` (mean over the trained agents) and ``success``. Jittable and vmappable.
-    """
-    env = LogWrapper(env)
-    policy = make_policy(cfg, env, deterministic=deterministic)
-    index = jnp.asarray([env.agents.index(a) for a in policy.agents])
-    steps = _episode_steps(cfg, env)
 
-    def evaluate(actor_params, key, partner_params=None):
-        k_reset, k_run = jax.random.split(key)
-        obs, state = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
-        carry = partner.init_carry(num_episodes) if partner else ()
+def policy_params(state: MADDPGState):
+    """The parameters :func:`make_policy` needs, from a (per-seed) training state."""
+    return state.params["actor"]
 
-        def step(c, k):
-            obs, state, carry, start = c
-            k_pol, k_partner, k_env = jax.random.split(k, 3)
-            _, actions = policy.act(actor_params, (), obs, start, k_pol, state.env_state)
-            if partner is not None:
-                carry, more = partner.act(partner_params, carry, obs, start, k_partner, state.env_state)
-                actions = actions | dict(more)
-            obs, state, _, dones, _ = jax.vmap(env.step)(jax.random.split(k_env, num_episodes), state, actions)
-            return (obs, state, carry, dones["__all__"]), None
 
-        start = jnp.ones((num_episodes,), bool)
-        (_, state, _, _), _ = jax.lax.scan(step, (obs, state, carry, start), jax.random.split(k_run, steps))
-        returns = state.returned_episode_returns  # [episodes, N], the episode that just ended
-        return {
-            "team_return": returns.sum(-1).mean(),
-            "return": returns[:, index].mean(),
-            "success": state.returned_episode_success.astype(jnp.float32).mean(),
-        }
-
-    return evaluate
+def evaluation_opponent(cfg: MADDPGConfig, env):
+    """``(agents, partner, partner_params)`` for ``algos.evaluate``: the hand-made comm policy, if any."""
+    if cfg.handmade_comm is None:
+        return None, None, None
+    return None, handmade_comm_policy(env, cfg.handmade_comm), None
 
 
 # --- command line ------------------------------------------------------------------------
@@ -613,7 +622,7 @@ def build(run_cfg) -> Trainer:
 def main(argv=None):
     from jaxmarl_sem.cli import run_cli
 
-    return run_cli(CONFIG_DIR, "maddpg", MADDPGConfig, build, argv)
+    return run_cli(CONFIG_DIR, "maddpg", MADDPGConfig, build, argv, module="algos.maddpg")
 
 
 if __name__ == "__main__":

@@ -572,7 +572,10 @@ class PredatorPrey(MultiAgentEnv):
             for j in range(N):
                 who = [self.predators[i] for i in range(P) if touching[t, i, j]]
                 if len(who) >= self.catchers_needed[j]:
-                    lines.append(f"step {t}: {' and '.join(who)} captured the {names[j]}.")
+                    x, y = prey[t, j]
+                    half = "top" if y > 0 else "bottom"
+                    lines.append(f"step {t}: {' and '.join(who)} captured the {names[j]} at ({x:.2f}, {y:.2f}),"
+                                 f" in the {half} half.")
                     caught = True
         if not caught:
             lines.append("No prey was captured.")

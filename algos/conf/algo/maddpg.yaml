@@ -18,5 +18,6 @@ actor_logit_reg: 0.001
 actor_hidden: [64, 64]
 critic_hidden: [64, 64]
 activation: relu
+critic_input: obs         # obs: all agents' observations (MADDPG); global: env.get_global_state
 controlled_agents: null   # default: all agents (all but comm_* with handmade_comm)
 handmade_comm: null       # CUT baselines: opt | nocomm communication-agents, only movement learned
