@@ -52,7 +52,8 @@ Observations
 
 * ``[2k, 2k+1]`` for ``k = 0 .. n_t-1``: ``target_pos[k] - robot_pos[i]`` (axis 0, axis 1);
 * then ``n_r`` one-hot blocks of size ``W + 1``: block ``j`` is ``one_hot(last_symbol[j])``,
-  for every robot ``j = 0 .. n_r-1`` in robot order (the agent's own robot included).
+  for every robot ``j = 0 .. n_r-1`` in robot order (the agent's own robot included);
+* only with ``observe_velocity=True`` (not in the paper): ``robot_vel[i]`` (2 floats) last.
 
 A symbol emitted by ``comm_j`` at step t is therefore seen by every movement-agent in the
 observation returned by that step (used for its action at step t+1). The offsets are bounded
@@ -112,8 +113,13 @@ The paper leaves these open; the choices here:
   of its target in ~88% of episodes with d = 0.02 (66% with d = 0.01). It is
   also of the order of MPE's per-step speed increment (``accel 5 * dt 0.1 * dt 0.1`` = 0.05
   in a 2-wide world = 0.025 in a unit world), the framework of the game the paper builds on.
-* No velocity damping or clipping and no position clipping: the paper's update
+* No velocity damping or clipping and no position clipping by default: the paper's update
   ``x <- x + v, v <- v + dv`` is followed literally (position first, with the old velocity).
+  Because Eq. (2) gives movement agents no velocity, a memoryless policy then cannot brake
+  reliably (MADDPG learns little in this setting, see ``tests/test_maddpg.py``). Two options,
+  off by default, restore what the paper's MPE-based reference world [14] has:
+  ``damping`` (``v <- (1 - damping) v + dv``; MPE uses 0.25) and ``observe_velocity``
+  (the robot's own velocity appended to the movement observation, 2 more floats).
 * Targets and initial robot positions uniform in ``[0, 1)^2``; robot targets uniform and
   independent (may coincide); ``known_robot`` uniform over derangements (the paper says
   "at least one" robot knows each association in words but formalises it as exactly one,
@@ -287,6 +293,8 @@ class CooperativeUnknownTarget(MultiAgentEnv):
         delta: float = 0.02,
         episode_length: int = 25,
         success_radius: float = 0.1,
+        damping: float = 0.0,
+        observe_velocity: bool = False,
     ):
         self.n_robots = _check_int(
             "n_robots", n_robots, 2, " (each robot's target must be known by another robot)"
@@ -296,6 +304,10 @@ class CooperativeUnknownTarget(MultiAgentEnv):
         self.delta = _check_float("delta", delta, positive=True)
         self.episode_length = _check_int("episode_length", episode_length, 1)
         self.success_radius = _check_float("success_radius", success_radius, positive=False)
+        self.damping = _check_float("damping", damping, positive=False)
+        if self.damping >= 1.0:
+            raise ValueError(f"damping={damping!r} must lie in [0, 1)")
+        self.observe_velocity = bool(observe_velocity)
 
         n_r, n_t, n_sym = self.n_robots, self.n_targets, self.vocab_size + 1
         super().__init__(2 * n_r)
@@ -310,10 +322,12 @@ class CooperativeUnknownTarget(MultiAgentEnv):
         self.max_travel = d * T * (T - 1) / 2 + _BOUND_SLACK
         offset_bound = 1.0 + self.max_travel
 
-        self.move_obs_size = 2 * n_t + n_r * n_sym
+        n_vel = 2 if self.observe_velocity else 0
+        self.move_obs_size = 2 * n_t + n_r * n_sym + n_vel
         self.comm_obs_size = n_r + n_t
-        move_high = np.concatenate([np.full(2 * n_t, offset_bound), np.ones(n_r * n_sym)]).astype(np.float32)
-        move_low = np.concatenate([np.full(2 * n_t, -offset_bound), np.zeros(n_r * n_sym)]).astype(np.float32)
+        vel_bound = np.full(n_vel, self.max_speed)
+        move_high = np.concatenate([np.full(2 * n_t, offset_bound), np.ones(n_r * n_sym), vel_bound]).astype(np.float32)
+        move_low = np.concatenate([np.full(2 * n_t, -offset_bound), np.zeros(n_r * n_sym), -vel_bound]).astype(np.float32)
         move_obs = Box(move_low, move_high, (self.move_obs_size,))
         comm_obs = Box(0.0, 1.0, (self.comm_obs_size,))
         self.observation_spaces = {a: move_obs for a in self.move_agents} | {a: comm_obs for a in self.comm_agents}
@@ -355,7 +369,7 @@ class CooperativeUnknownTarget(MultiAgentEnv):
 
         state = state.replace(
             robot_pos=state.robot_pos + state.robot_vel,
-            robot_vel=state.robot_vel + self._move_dv[move],
+            robot_vel=(1.0 - self.damping) * state.robot_vel + self._move_dv[move],
             last_symbol=comm,
             step=state.step + 1,
         )
@@ -379,9 +393,10 @@ class CooperativeUnknownTarget(MultiAgentEnv):
         n_r, n_t = self.n_robots, self.n_targets
         offsets = state.target_pos[None, :, :] - state.robot_pos[:, None, :]  # [n_r, n_t, 2]
         symbols = jax.nn.one_hot(state.last_symbol, self.num_symbols, dtype=jnp.float32).reshape(-1)
-        move_obs = jnp.concatenate(
-            [offsets.reshape(n_r, 2 * n_t), jnp.broadcast_to(symbols, (n_r, symbols.shape[0]))], axis=1
-        )
+        parts = [offsets.reshape(n_r, 2 * n_t), jnp.broadcast_to(symbols, (n_r, symbols.shape[0]))]
+        if self.observe_velocity:
+            parts.append(state.robot_vel)
+        move_obs = jnp.concatenate(parts, axis=1)
         comm_obs = jnp.concatenate(
             [
                 jax.nn.one_hot(state.known_robot, n_r, dtype=jnp.float32),

@@ -386,3 +386,17 @@ def test_global_state_layout():
     )
     assert g.dtype == np.float32 and g.shape == env.global_state_space().shape
     np.testing.assert_allclose(g, expected, rtol=1e-6)
+
+
+def test_optional_damping_and_velocity_observation():
+    env = jaxmarl_sem.make("cut", damping=0.25, observe_velocity=True, vocab_size=2)
+    _, state = env.reset(jax.random.PRNGKey(0))
+    state = state.replace(robot_vel=jnp.full((2, 2), 0.04, jnp.float32))
+    moves = {a: jnp.int32(4) for a in env.agents}  # no velocity change, empty symbols
+    obs, nxt, *_ = env.step_env(jax.random.PRNGKey(1), state, moves)
+    np.testing.assert_allclose(nxt.robot_pos, state.robot_pos + 0.04, atol=1e-6)
+    np.testing.assert_allclose(nxt.robot_vel, 0.03, atol=1e-6)
+    assert obs["move_0"].shape == (2 * 2 + 2 * 3 + 2,)
+    np.testing.assert_allclose(obs["move_1"][-2:], nxt.robot_vel[1], atol=1e-6)
+    with pytest.raises(ValueError, match="damping"):
+        jaxmarl_sem.make("cut", damping=1.0)
