@@ -38,6 +38,17 @@ loss of agent i: ``-Q_i(o, a_1, .., a_i ~ GS(pi_i(o_i)), .., a_N)`` with the
 other agents' actions from the replay batch, evaluated with the just-updated
 critic (as the original code), plus ``actor_logit_reg * mean(logits^2)``.
 
+Action masks. ``state.action_mask[class]`` (float32 ``[n_agents, n_actions]``,
+all ones after ``init``) marks each controlled agent's allowed actions. A
+masked action's logit is ``-inf`` wherever the actor is used (acting, the
+target actors' samples in the critic target, the actor loss), so it is never
+taken and has probability and gradient 0 in the Gumbel-Softmax, and the logit
+penalty is the mean over the allowed actions only. Replacing the mask in the
+state after ``init`` (it is data, so it may differ between vmapped runs) makes
+a run with an action space padded to ``A`` actions learn exactly the problem
+with the allowed ones (``benchmarks/cut_expressiveness.py`` trains every CUT
+vocabulary size in one program this way). :func:`make_policy` ignores the mask.
+
 Budget and update ratio. The run lasts ``total_episodes`` episodes of
 ``episode_steps`` steps (default: the env's ``episode_length`` or
 ``time_limit``). One update = ``num_steps`` steps of ``num_envs`` vmapped
@@ -241,6 +252,16 @@ def actor_logits(actor: nn.Module, params, obs: jax.Array) -> jax.Array:
     return jax.vmap(actor.apply)(params, obs)
 
 
+def masked_logits(logits: jax.Array, mask: jax.Array) -> jax.Array:
+    """``logits [n, B, A]`` with ``-inf`` where ``mask [n, A]`` is 0 (never sampled, probability 0)."""
+    return jnp.where(mask[:, None, :] > 0, logits, -jnp.inf)
+
+
+def logit_penalty(logits: jax.Array, mask: jax.Array) -> jax.Array:
+    """``[n]``: mean of ``logits ** 2`` over the batch and the allowed actions of each agent."""
+    return jnp.sum(jnp.square(logits) * mask[:, None, :], axis=(1, 2)) / (logits.shape[1] * jnp.sum(mask, -1))
+
+
 # --- training ----------------------------------------------------------------------------
 
 
@@ -256,6 +277,7 @@ class MADDPGState(struct.PyTreeNode):
     partner_carry: Any
     key: jax.Array
     update: jax.Array
+    action_mask: dict  # {class: float32 [n, n_actions]}, 1 = allowed; all ones after init
 
 
 def controlled_agents(cfg: MADDPGConfig, env) -> tuple[str, ...]:
@@ -374,6 +396,7 @@ def make_trainer(
             partner_carry=partner.init_carry(num_envs) if partner else (),
             key=key,
             update=jnp.int32(0),
+            action_mask={g.name: jnp.ones((len(g.agents), g.n_actions), jnp.float32) for g in groups},
         )
 
     # --- acting ----------------------------------------------------------
@@ -383,6 +406,7 @@ def make_trainer(
         actions = {}
         for g, k in zip(groups, jax.random.split(k_act, len(groups))):
             logits = actor_logits(actors[g.name], runner.params["actor"][g.name], class_obs(runner.obs, g))
+            logits = masked_logits(logits, runner.action_mask[g.name])
             act = jnp.argmax(logits + jax.random.gumbel(k, logits.shape), -1).astype(jnp.int32)  # [n, E]
             actions.update({a: act[i] for i, a in enumerate(g.agents)})
         partner_carry = runner.partner_carry
@@ -416,7 +440,7 @@ def make_trainer(
 
     # --- learning --------------------------------------------------------
 
-    def critic_loss(critic_params, target_params, batch, key):
+    def critic_loss(critic_params, target_params, batch, key, mask):
         first, second = batch.first, batch.second
         x, x_next = critic_obs(first), critic_obs(second)
         joint = joint_onehot(first["action"])
@@ -424,7 +448,7 @@ def make_trainer(
         next_joint = joint_onehot(second["action"])
         for g, k in zip(groups, jax.random.split(key, len(groups))):
             logits = actor_logits(actors[g.name], target_params["actor"][g.name], class_obs(second["obs"], g))
-            y = gumbel_softmax(k, logits, cfg.gumbel_temperature)
+            y = gumbel_softmax(k, masked_logits(logits, mask[g.name]), cfg.gumbel_temperature)
             next_joint = next_joint * (1 - g.mask.sum(0)) + jnp.einsum("nba,nad->bd", y, g.place)
         not_done = 1.0 - first["done"].astype(jnp.float32)
         total, losses, qs = 0.0, [], []
@@ -438,17 +462,17 @@ def make_trainer(
             qs.append(q.mean(1))
         return total, (jnp.concatenate(losses).mean(), jnp.concatenate(qs).mean())
 
-    def actor_loss(actor_params, critic_params, batch, key):
+    def actor_loss(actor_params, critic_params, batch, key, mask):
         first = batch.first
         x, joint = critic_obs(first), joint_onehot(first["action"])
         total, losses = 0.0, []
         for g, k in zip(groups, jax.random.split(key, len(groups))):
             logits = actor_logits(actors[g.name], actor_params[g.name], class_obs(first["obs"], g))  # [n, B, A]
-            y = gumbel_softmax(k, logits, cfg.gumbel_temperature)
+            y = gumbel_softmax(k, masked_logits(logits, mask[g.name]), cfg.gumbel_temperature)
             # Agent k's own action replaced by its sample, the others' from the batch: [n, B, D].
             own = joint[None] * (1 - g.mask[:, None, :]) + jnp.einsum("nba,nad->nbd", y, g.place)
             q = q_values(critic_params[g.name], x, own)
-            loss = -q.mean(1) + cfg.actor_logit_reg * jnp.mean(jnp.square(logits), axis=(1, 2))
+            loss = -q.mean(1) + cfg.actor_logit_reg * logit_penalty(logits, mask[g.name])
             total = total + loss.sum()
             losses.append(loss)
         return total, jnp.concatenate(losses).mean()
@@ -461,16 +485,16 @@ def make_trainer(
             new_params[c] = optax.apply_updates(params[c], updates)
         return new_params, new_state
 
-    def gradient_step(carry, key, buffer_state):
+    def gradient_step(carry, key, buffer_state, mask):
         params, target, opt_state = carry
         k_sample, k_critic, k_actor = jax.random.split(key, 3)
         batch = buffer.sample(buffer_state, k_sample).experience
         (_, (c_loss, q_mean)), grads = jax.value_and_grad(critic_loss, has_aux=True)(
-            params["critic"], target, batch, k_critic
+            params["critic"], target, batch, k_critic, mask
         )
         critic_params, critic_state = apply_per_agent(critic_opt, grads, opt_state["critic"], params["critic"])
         (_, a_loss), grads = jax.value_and_grad(actor_loss, has_aux=True)(
-            params["actor"], critic_params, batch, k_actor
+            params["actor"], critic_params, batch, k_actor, mask
         )
         actor_params, actor_state = apply_per_agent(actor_opt, grads, opt_state["actor"], params["actor"])
         params = {"actor": actor_params, "critic": critic_params}
@@ -481,7 +505,7 @@ def make_trainer(
     def learn(runner, key):
         carry = (runner.params, runner.target_params, runner.opt_state)
         keys = jax.random.split(key, cfg.updates_per_rollout)
-        carry, stats = jax.lax.scan(lambda c, k: gradient_step(c, k, runner.buffer), carry, keys)
+        carry, stats = jax.lax.scan(lambda c, k: gradient_step(c, k, runner.buffer, runner.action_mask), carry, keys)
         return carry, jax.tree.map(jnp.mean, stats)
 
     def skip(runner, key):

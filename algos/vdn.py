@@ -99,9 +99,9 @@ NEG = -1e9  # Q-value given to illegal actions (finite, so that 0 * NEG stays 0)
 
 @dataclasses.dataclass(frozen=True)
 class VDNConfig:
-    num_envs: int = 16
-    num_steps: int = 8  # rollout length per update
-    total_env_steps: int = 200_000
+    num_envs: int = 64
+    num_steps: int = 2  # rollout length per update
+    total_env_steps: int = 300_000
     buffer_size: int = 50_000  # time steps over all envs (buffer_size // num_envs per env)
     batch_size: int = 32  # sampled sequences per gradient step
     sample_sequence_length: int = 20  # >= 2 x the longest episode keeps >= 1 whole episode per sequence
@@ -109,15 +109,16 @@ class VDNConfig:
     learning_starts: int = 2_000  # env steps (all envs) before the first gradient step
     num_learner_updates: int = 1  # gradient steps per rollout
     optimizer: str = "adam"  # adam | rmsprop (PyMARL: RMSprop, alpha 0.99, eps 1e-5)
-    lr: float = 5e-4
+    lr: float = 1e-3  # PyMARL: 5e-4; 1e-3 learns LBF faster here (Adam)
     gamma: float = 0.99
     max_grad_norm: float = 10.0  # PyMARL grad_norm_clip
-    target_update_interval: int = 200  # gradient steps between target updates
+    target_update_interval: int = 20  # gradient steps between target updates (PyMARL: 200 episodes)
     tau: float = 1.0  # 1: hard copy; < 1: Polyak averaging at each target update
     double_q: bool = True
+    td_lambda: float = 0.0  # 0: one-step targets (PyMARL); > 0: TD(lambda) over the sequence (pymarl2: 0.6)
     epsilon_start: float = 1.0
     epsilon_finish: float = 0.05
-    epsilon_anneal_steps: int = 50_000  # env steps (all envs)
+    epsilon_anneal_steps: int = 30_000  # env steps (all envs); PyMARL: 50_000
     team_reward: str = "mean"  # mean | sum of the controlled agents' rewards
     hidden: Tuple[int, ...] = (64, 64, 64)  # MLP before the GRU; the GRU has hidden[-1] units
     head_hidden: Tuple[int, ...] = (64, 64)
@@ -224,7 +225,19 @@ def make_trainer(
     updates_per_chunk: int,
     partner: FrozenPolicy | None = None,
     partner_params: Any = None,
+    init_params: Any = None,
+    anchor_params: Any = None,
+    extractor_l2: float = 0.0,
 ) -> Trainer:
+    """Trainer of ``cfg`` on ``env``; uncontrolled agents act through ``partner`` with ``partner_params``.
+
+    ``init_params`` starts the Q-network from given parameters (a previous SemDiv agent) instead of
+    a fresh initialisation. With ``anchor_params`` and ``extractor_l2 > 0`` the loss adds
+    ``extractor_l2 * ||torso - anchor torso||^2`` over the shared MLP+GRU feature extractor
+    (SemDiv Eq. 4: keeps what was learned for earlier teammates while a new head is trained).
+    """
+    if extractor_l2 > 0 and anchor_params is None:
+        raise ValueError("extractor_l2 > 0 needs anchor_params (the feature extractor to stay close to)")
     env = LogWrapper(env)
     agents, action_dim = _agents_and_dims(cfg, env)
     others = tuple(a for a in env.agents if a not in agents)
@@ -287,7 +300,10 @@ def make_trainer(
         last_action = jnp.zeros((num_envs, num_agents), jnp.int32)
         x = agent_inputs(cfg, stack_obs(obs), last_action, start, agent_ids, action_dim)
         hidden = ScannedGRU.initial_state(num_envs * num_agents, width)
-        params = network.init(k_net, hidden, x.reshape(1, num_envs * num_agents, -1), jnp.repeat(start, num_agents)[None])
+        if init_params is None:
+            params = network.init(k_net, hidden, x.reshape(1, num_envs * num_agents, -1), jnp.repeat(start, num_agents)[None])
+        else:
+            params = init_params
         example = Step(
             x=x[0], avail=avail_actions(env_state)[0], action=last_action[0],
             reward=jnp.float32(0), done=jnp.bool_(False), start=jnp.bool_(True),
@@ -377,7 +393,13 @@ def make_trainer(
             next_q = masked_q(q_target, avail).max(-1)
         next_q = next_q.sum(-1)  # [L, B] target Q_tot
         reward, done = time_major(seq.reward), time_major(seq.done).astype(jnp.float32)
-        target = reward[:-1] + cfg.gamma * (1.0 - done[:-1]) * next_q[1:]
+        # TD(lambda) targets, backwards over the sequence (lambda = 0: the one-step target).
+        def backward(ret, t):
+            r, d, v = t
+            ret = r + cfg.gamma * (1.0 - d) * ((1.0 - cfg.td_lambda) * v + cfg.td_lambda * ret)
+            return ret, ret
+
+        _, target = jax.lax.scan(backward, next_q[-1], (reward[:-1], done[:-1], next_q[1:]), reverse=True)
         td = chosen[:-1] - jax.lax.stop_gradient(target)
         # Train only where the GRU state is exact: the step's episode started inside the sequence.
         valid = jnp.cumsum(time_major(seq.start), axis=0) > 0
@@ -386,6 +408,10 @@ def make_trainer(
         mask = valid[:-1].astype(jnp.float32)
         count = jnp.maximum(mask.sum(), 1.0)
         loss = (jnp.square(td) * mask).sum() / count
+        if extractor_l2 > 0:
+            drift = jax.tree.map(lambda p, a: jnp.sum(jnp.square(p - a)), params["params"]["torso"],
+                                 anchor_params["params"]["torso"])
+            loss = loss + extractor_l2 * sum(jax.tree.leaves(drift))
         return loss, {"q_mean": (chosen[:-1] * mask).sum() / count}
 
     def learn(carry, key):
@@ -467,13 +493,17 @@ def make_trainer(
     )
 
 
-def make_policy(cfg: VDNConfig, env, agents=None, epsilon: float = 0.0) -> FrozenPolicy:
+def make_policy(cfg: VDNConfig, env, agents=None, epsilon: float = 0.0, deterministic: bool | None = None) -> FrozenPolicy:
     """The trained Q-network as a greedy (``epsilon=0``) or epsilon-greedy FrozenPolicy for ``agents``.
+
+    ``deterministic=True`` (``algos.evaluate --deterministic``) forces the greedy policy.
 
     ``params`` = ``state.params`` of a :func:`make_trainer` state; ``agents``
     (default: the controlled agents) may be any subset of the agents it was
     trained for, each keeping its training agent id.
     """
+    if deterministic:
+        epsilon = 0.0
     trained, action_dim = _agents_and_dims(cfg, env)
     agents = tuple(agents or trained)
     if not set(agents) <= set(trained):
@@ -498,6 +528,14 @@ def make_policy(cfg: VDNConfig, env, agents=None, epsilon: float = 0.0) -> Froze
     return FrozenPolicy(agents, act, init_carry, name="vdn")
 
 
+SCHEMA = VDNConfig
+
+
+def policy_params(state: RunnerState):
+    """The parameters :func:`make_policy` needs, from a (per-seed) training state."""
+    return state.params
+
+
 def build(run_cfg) -> Trainer:
     env = jaxmarl_sem.make(run_cfg.env_name, **run_cfg.env_kwargs)
     return make_trainer(run_cfg.algo, env, run_cfg.logging.updates_per_chunk)
@@ -506,7 +544,7 @@ def build(run_cfg) -> Trainer:
 def main(argv=None):
     from jaxmarl_sem.cli import run_cli
 
-    return run_cli(CONFIG_DIR, "vdn", VDNConfig, build, argv)
+    return run_cli(CONFIG_DIR, "vdn", VDNConfig, build, argv, module="algos.vdn")
 
 
 if __name__ == "__main__":

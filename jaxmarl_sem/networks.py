@@ -36,8 +36,29 @@ def activation(name: str) -> Callable:
     return ACTIVATIONS[name]
 
 
+def orthogonal(scale: float = 1.0) -> Callable:
+    """Orthogonal initialiser whose QR is never batched.
+
+    Training runs are ``vmap``-ped over seeds (and agents), which turns flax's orthogonal
+    initialiser into batched LAPACK QR calls; on a CPU with few cores, two of those running at
+    once can deadlock jaxlib's intra-op thread pool (seen on 2-core CI machines: a test that
+    never finished). ``sequential_vmap`` computes one matrix at a time instead: same values,
+    and it only runs at init.
+    """
+    base = nn.initializers.orthogonal(scale)
+
+    def init(key, shape, dtype=jnp.float32):
+        @jax.custom_batching.sequential_vmap
+        def one(k):
+            return base(k, shape, dtype)
+
+        return one(key)
+
+    return init
+
+
 def dense(features: int, scale: float = np.sqrt(2)) -> nn.Dense:
-    return nn.Dense(features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros)
+    return nn.Dense(features, kernel_init=orthogonal(scale), bias_init=nn.initializers.zeros)
 
 
 class MLP(nn.Module):
@@ -69,7 +90,7 @@ class ScannedGRU(nn.Module):
             return carry, y
 
         scan = nn.scan(step, variable_broadcast="params", split_rngs={"params": False}, in_axes=0, out_axes=0)
-        return scan(nn.GRUCell(self.features), hidden, (x, done))
+        return scan(nn.GRUCell(self.features, recurrent_kernel_init=orthogonal()), hidden, (x, done))
 
     @staticmethod
     def initial_state(batch: int, features: int):

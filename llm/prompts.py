@@ -100,7 +100,9 @@ def parse_behaviour(text: str) -> str:
     line = match.group(1) if match else text.strip().splitlines()[-1] if text.strip() else ""
     line = line.strip().strip('"')
     if len(line) < 10:
-        raise LLMBadReply(f"no behaviour in the reply (expected 'BEHAVIOUR: <sentence>'): {text[:200]!r}")
+        raise LLMBadReply(
+            f"no behaviour in the reply (expected 'BEHAVIOUR: <sentence of 10+ characters>'): {text[:200]!r}"
+        )
     return line
 
 

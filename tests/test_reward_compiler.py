@@ -495,13 +495,18 @@ def reward(state, action, next_state):
 
 
 def available_envs():
-    """Registered environments whose module exists; those without a hand-written reward are marked slow."""
-    names = []
+    """Registered environments whose module exists: every one with a hand-written reward, and one
+    scenario per environment class otherwise (the SSL scenarios share SSLEnv's state fields and each
+    costs a long MJX compile on the CPU)."""
+    names, classes = [], set()
     for name in jaxmarl_sem.registered_envs():
-        module = jaxmarl_sem.registry.env_spec(name).entry_point
-        module = module.partition(":")[0] if isinstance(module, str) else None
-        if module is None or importlib.util.find_spec(module) is not None:
-            names.append(name if name in ENV_REWARDS else pytest.param(name, marks=pytest.mark.slow))
+        entry_point = jaxmarl_sem.registry.env_spec(name).entry_point
+        module = entry_point.partition(":")[0] if isinstance(entry_point, str) else None
+        if module is not None and importlib.util.find_spec(module) is None:
+            continue
+        if name in ENV_REWARDS or entry_point not in classes:
+            names.append(name)
+        classes.add(entry_point)
     return names
 
 
