@@ -45,9 +45,9 @@ target actors' samples in the critic target, the actor loss), so it is never
 taken and has probability and gradient 0 in the Gumbel-Softmax, and the logit
 penalty is the mean over the allowed actions only. Replacing the mask in the
 state after ``init`` (it is data, so it may differ between vmapped runs) makes
-a run with an action space padded to ``A`` actions learn exactly the problem
-with the allowed ones (``benchmarks/cut_expressiveness.py`` trains every CUT
-vocabulary size in one program this way). :func:`make_policy` ignores the mask.
+a run with an action space padded to ``A`` actions learn the problem with the
+allowed ones (``benchmarks/cut_expressiveness.py`` trains every CUT vocabulary
+size in one program this way); ``make_policy(..., masked=True)`` plays it.
 
 Budget and update ratio. The run lasts ``total_episodes`` episodes of
 ``episode_steps`` steps (default: the env's ``episode_length`` or
@@ -569,11 +569,13 @@ def make_trainer(
 # --- policies ----------------------------------------------------------------------------
 
 
-def make_policy(cfg: MADDPGConfig, env, agents=None, deterministic: bool = True) -> FrozenPolicy:
+def make_policy(cfg: MADDPGConfig, env, agents=None, deterministic: bool = True, masked: bool = False) -> FrozenPolicy:
     """The trained actors as a FrozenPolicy; its params are ``state.params["actor"]``.
 
     ``agents`` (default: the controlled agents; all agents when ``controlled_agents`` is null)
     picks which of them act. ``deterministic`` plays ``argmax(logits)``, otherwise samples.
+    ``masked=True`` takes params ``(state.params["actor"], state.action_mask)`` and never plays a
+    masked action (for runs trained with a replaced action mask).
     """
     trained = controlled_agents(cfg, env)
     agents = tuple(agents or trained)
@@ -583,11 +585,14 @@ def make_policy(cfg: MADDPGConfig, env, agents=None, deterministic: bool = True)
     actors = {g.name: MLPHead(cfg.actor_hidden, g.n_actions, cfg.activation) for g in groups}
 
     def act(params, carry, obs, done, key, state):
+        params, mask = params if masked else (params, None)
         actions = {}
         for g, k in zip(groups, jax.random.split(key, len(groups))):
             if not set(g.agents) & set(agents):
                 continue
             logits = actor_logits(actors[g.name], params[g.name], class_obs(obs, g))
+            if masked:
+                logits = masked_logits(logits, mask[g.name])
             if not deterministic:
                 logits = logits + jax.random.gumbel(k, logits.shape)
             act = jnp.argmax(logits, -1).astype(jnp.int32)

@@ -45,3 +45,30 @@ def test_cut_summary_reports_every_robot():
     for i in range(3):
         assert f"robot {i} (target" in text
     assert "said symbol 2 x25" in text
+
+
+def test_ssl_summary_names_kicks_passes_interceptions_shots_and_goals():
+    """Synthetic 2v2 states (slots: blue 0-1, yellow 3-4 of M=3): pass, interception, shot and goal."""
+    import types
+
+    env = jaxmarl_sem.make("ssl_2v2")
+    T, slots = 6, 2 * env.M
+    kicked, touched = np.zeros((T, slots), bool), np.zeros((T, slots), bool)
+    ball_vel = np.zeros((T, 2), np.float32)
+    ball_pos = np.zeros((T, 2), np.float32)
+    event = np.zeros((T,), np.int32)
+    kicked[1, 0], ball_vel[1] = True, (0.0, 2.0)   # blue_0 kicks sideways ...
+    touched[2, 1] = True                          # ... to blue_1: a pass
+    kicked[3, 1], ball_vel[3] = True, (-1.0, 0.3)  # blue_1 kicks backwards ...
+    touched[4, 3] = True                          # ... and yellow_0 gets it: an interception
+    kicked[4, 3], ball_vel[4] = True, (-5.0, 0.0)  # yellow_0 shoots at the -x goal
+    event[5] = 2
+    states = types.SimpleNamespace(kicked=kicked, touched=touched, ball_pos=ball_pos, ball_vel=ball_vel, event=event)
+    text = env.summarise_trajectory(states)
+    assert "step 1: blue_0 made a kick" in text
+    assert "step 2: blue_1 received the ball from blue_0 (pass)" in text
+    assert "step 4: yellow_0 made a shot at the opponent goal" in text
+    assert "step 5: yellow scored a goal" in text
+    assert "interception" not in text  # yellow_0 kicked in the step it touched: no reception line
+    touched[4, 3], kicked[4, 3] = True, False
+    assert "step 4: yellow_0 received the ball from blue_1 (interception)" in env.summarise_trajectory(states)

@@ -1028,6 +1028,46 @@ class SSLEnv(MultiAgentEnv):
             [robots.reshape(-1), tv["ball_pos"], tv["ball_vel"], time_left[None], touch]
         ).astype(jnp.float32)
 
+    def summarise_trajectory(self, states, actions=None) -> str:
+        """Kicks, passes, interceptions, shots, goals and the ball leaving the field, step by step."""
+        M = self.M
+        names = {i: f"blue_{i}" for i in range(self.num_blue)}
+        names.update({M + i: f"yellow_{i}" for i in range(self.num_yellow)})
+        kicked, touched = np.asarray(states.kicked), np.asarray(states.touched)
+        team_of = lambda slot: "blue" if slot < M else "yellow"  # noqa: E731
+        ball, ball_vel, event = np.asarray(states.ball_pos), np.asarray(states.ball_vel), np.asarray(states.event)
+        lines = [f"Episode of {len(ball) - 1} control steps, {self.num_blue} blue vs {self.num_yellow} yellow "
+                 f"(blue attacks +x). Ball starts at ({ball[0, 0]:.2f}, {ball[0, 1]:.2f}) m."]
+        last_kicker = None
+        for t in range(1, len(ball)):
+            for slot in np.flatnonzero(touched[t] & ~kicked[t]):
+                if slot not in names:
+                    continue
+                if last_kicker is not None and last_kicker != slot:
+                    kind = "pass" if team_of(last_kicker) == team_of(slot) else "interception"
+                    lines.append(f"step {t}: {names[slot]} received the ball from {names[last_kicker]} ({kind})")
+                last_kicker = None
+            for slot in np.flatnonzero(kicked[t]):
+                if slot not in names:
+                    continue
+                # A shot: the ball heads for the opponent goal mouth (straight-line prediction, 0.2 m slack).
+                goal_x = self.field.half_length if slot < M else -self.field.half_length
+                vx, vy = ball_vel[t]
+                heading = vx * np.sign(goal_x) > 0
+                y_at_line = ball[t, 1] + vy * (goal_x - ball[t, 0]) / vx if heading else np.inf
+                kind = "a shot at the opponent goal" if abs(y_at_line) < self.field.goal_half_width + 0.2 else "a kick"
+                lines.append(f"step {t}: {names[slot]} made {kind} from ({ball[t, 0]:.2f}, {ball[t, 1]:.2f}) m "
+                             f"at {np.hypot(*ball_vel[t]):.1f} m/s")
+                last_kicker = slot
+            if event[t] in (1, 2):
+                lines.append(f"step {t}: {'blue' if event[t] == 1 else 'yellow'} scored a goal")
+            elif event[t] == 3:
+                lines.append(f"step {t}: the ball left the field at ({ball[t, 0]:.2f}, {ball[t, 1]:.2f}) m")
+        if len(lines) == 1:
+            lines.append("Nobody kicked the ball and nothing was scored.")
+        lines.append(f"Ball ends at ({ball[-1, 0]:.2f}, {ball[-1, 1]:.2f}) m.")
+        return "\n".join(lines)
+
     @partial(jax.jit, static_argnums=(0,))
     def get_global_state(self, state: SSLState) -> jax.Array:
         return self.team_global_state(state, 0)
