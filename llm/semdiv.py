@@ -409,19 +409,28 @@ class SemDiv:
         self.plot()
 
     def plot(self) -> None:
+        """Training success of the teammates (left) and of each agent head (right), smoothed over 20 updates."""
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(6, 3.4), dpi=90)
-        for name, curve in self.curves.items():
-            ax.plot(np.asarray(curve).reshape(-1), label=name)
-        ax.set_xlabel("update")
-        ax.set_ylabel("success")
-        ax.grid(alpha=0.3)
-        if self.curves:
-            ax.legend(fontsize=6)
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), dpi=80, sharey=True)
+        for ax, prefix, title in ((axes[0], "teammate", "teammates (self-play)"), (axes[1], "agent", "agent heads")):
+            for name, curve in self.curves.items():
+                if not name.startswith(prefix):
+                    continue
+                y = np.asarray(curve, np.float64).reshape(-1)
+                known = np.isfinite(y)
+                window = np.ones(min(20, max(len(y), 1)))
+                smooth = np.convolve(np.where(known, y, 0.0), window, "same") / np.maximum(
+                    np.convolve(known.astype(float), window, "same"), 1e-9)
+                ax.plot(smooth, label=name[len(prefix):].strip()[:48])
+            ax.set(title=title, xlabel="update")
+            ax.grid(alpha=0.3)
+            if ax.lines:
+                ax.legend(fontsize=6)
+        axes[0].set_ylabel("success (training episodes)")
         fig.tight_layout()
         fig.savefig(self.run_dir / "curves.png")
         plt.close(fig)
