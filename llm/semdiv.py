@@ -352,10 +352,8 @@ class SemDiv:
         if not tests:
             return {"tests": rows}
         self.log(f"training {len(tests)} held-out test teammates")
-        from llm.reward_compiler import compile_reward as compile_
-
         test_cfg = dataclasses.replace(self.teammate_cfg, total_env_steps=cfg.test_teammate_env_steps)
-        fns = [compile_(b.reward_source, env).fn for b in tests]
+        fns = [compile_reward(b.reward_source, env).fn for b in tests]
         checkpoints, _ = train_teammates(env, fns, test_cfg, 1, self.next_key())
         for k, behaviour in enumerate(tests):
             params = jax.tree.map(lambda x: x[k], checkpoints[-1])
